@@ -1,0 +1,126 @@
+"""Servo benchmark: the cost of one operational-space tick and the closed loop's speed.
+
+Prints, for the PUMA 560 at a non-singular configuration:
+  (a) the median time of one full servo tick (EEDPs, control law, Gamma),
+  (b) the median time of pinocchio.computeAllTerms measured in the same run, and the ratio,
+  (c) the real-time factor (simulated s per wall s) of a closed loop at 1000 Hz, trace on
+      and off, for the default integration step and for one step per servo period.
+
+Medians over repeated batches; the ratio is the figure to compare across machines, since both
+sides are measured in the same run on the same (shared, noisy) machine.
+
+    python bench/servo.py [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from cosmos.control import OperationalSpaceController, TaskMode
+from cosmos.control import orientation as ori
+from cosmos.observers.trace import Trace
+from cosmos.plan.trajectory import CartesianLine
+from cosmos.robot import puma560
+from cosmos.servo import ServoLoop
+from cosmos.sim import Simulator
+
+
+def median_us(fn, batch: int, repeats: int) -> float:
+    """Median over ``repeats`` batches of the time of one call of ``fn`` [us]."""
+    samples = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        for _ in range(batch):
+            fn()
+        samples.append((time.perf_counter() - start) / batch * 1e6)
+    return statistics.median(samples)
+
+
+def closed_loop_rtf(dt: float, seconds: float, trace_dir: Path | None) -> float:
+    """Real-time factor of the servo loop running back-and-forth moves for ``seconds``."""
+    robot = puma560()
+    arm = Simulator(robot, dt=dt, period=1e-3)
+    loop = ServoLoop(OperationalSpaceController(robot), arm, 1000.0)
+    pose = arm.tool_pose()
+    p0, q0 = pose.translation.copy(), ori.quat_from_matrix(pose.rotation)
+    there = CartesianLine(p0, q0, p0 + [0.0, 0.2, -0.1], q0, 1.0).samples(1000.0)
+    back = CartesianLine(p0 + [0.0, 0.2, -0.1], q0, p0, q0, 1.0).samples(1000.0)
+    rows = np.vstack([there, back])
+    trace = Trace(trace_dir / "bench.csv", robot.nv, robot.torque_limit) if trace_dir else None
+    if trace:
+        loop.observers.append(trace)
+    cartesian = loop.setpoint.cartesian
+    loop.mode = TaskMode.POSE
+    cartesian[:] = rows[0]
+    loop.tick()  # warm up (JIT caches load on first call)
+    ticks = int(seconds * 1000)
+    start = time.perf_counter()
+    for k in range(ticks):
+        cartesian[:] = rows[k % len(rows)]
+        loop.tick()
+    if trace:
+        trace.close()
+    wall = time.perf_counter() - start
+    return ticks * 1e-3 / wall
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="fewer repeats (a smoke run)")
+    args = parser.parse_args(argv)
+    batch, repeats, seconds = (500, 5, 2.0) if args.quick else (2000, 15, 10.0)
+
+    robot = puma560()
+    controller = OperationalSpaceController(robot)
+    arm = Simulator(robot)
+    loop = ServoLoop(controller, arm)
+    pose = arm.tool_pose()
+    loop.setpoint.hold(pose.translation + [0.01, 0.0, 0.0], ori.quat_from_matrix(pose.rotation))
+    q = robot.posture("home") + 0.05
+    dq = np.full(robot.nv, 0.1)
+    model, data = controller.eedp.model, controller.eedp.data
+    setpoint = loop.setpoint
+
+    def tick() -> None:
+        controller.command(q, dq, setpoint, TaskMode.POSE)
+
+    def position_tick() -> None:
+        controller.command(q, dq, setpoint, TaskMode.POSITION)
+
+    def all_terms() -> None:
+        pin.computeAllTerms(model, data, q, dq)
+
+    tick()
+    position_tick()
+    # Interleave the measurements so that machine noise hits both alike.
+    t_all, t_tick, t_pos = [], [], []
+    for _ in range(3):
+        t_all.append(median_us(all_terms, batch, repeats))
+        t_tick.append(median_us(tick, batch, repeats))
+        t_pos.append(median_us(position_tick, batch, repeats))
+    cat, full, pos = statistics.median(t_all), statistics.median(t_tick), statistics.median(t_pos)
+    print("PUMA 560, one servo tick (EEDPs Lambda, mu, p; F_m; F = Lambda F_m + mu - p; Gamma)")
+    print(f"  (b) pinocchio.computeAllTerms      {cat:8.2f} us")
+    print(f"  (a) servo tick, full pose (m = 6)  {full:8.2f} us   ratio {full / cat:5.2f} x")
+    print(f"      servo tick, position (m = 3)   {pos:8.2f} us   ratio {pos / cat:5.2f} x")
+    with tempfile.TemporaryDirectory() as tmp:
+        print("  (c) closed loop at 1000 Hz, real-time factor (simulated s / wall s):")
+        for dt in (5e-4, 1e-3):
+            plain = closed_loop_rtf(dt, seconds, None)
+            traced = closed_loop_rtf(dt, seconds, Path(tmp))
+            steps = round(1e-3 / dt)
+            print(f"      integration step {dt * 1e3:.1f} ms ({steps} per tick): "
+                  f"{plain:6.1f} x   with trace {traced:6.1f} x")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,309 @@
+r"""Compiled arithmetic of the servo tick (numba): EEDPs from the joint-space model, and the law.
+
+Pinocchio computes the rigid-body quantities (``A``, ``b - g``, ``g``, the basic Jacobian
+``J``, ``h = J̇ q̇``, the tool pose); what is left of a tick is arithmetic on 6x6 matrices,
+which these kernels do in one compiled call each, so the tick costs a few Pinocchio calls and
+not a few dozen NumPy calls. The formulas, with the paper's equation numbers, are those of
+:mod:`cosmos.control.eedp` and :mod:`cosmos.control.controller`; the tests check the kernels
+against plain NumPy and against independent computations.
+
+Set-point rows use the layout of :mod:`cosmos.control.setpoint`:
+``[p_d(3), q_d(4: w, x, y, z), v_d(3), omega_d(3), a_d(3), alpha_d(3)]``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+#: Status codes returned by :func:`end_effector_dynamics`.
+REGULAR = 0  # the exact inverse of J A^-1 J^T was used
+CAPPED = 1  # near a singularity: some effective inertia was capped
+NOT_POSITIVE = -1  # A is not positive definite (the model or the state is broken)
+
+_cache = {"cache": True, "nogil": True}
+
+
+@numba.njit(**_cache)
+def _cholesky(M, m, L):
+    """Lower Cholesky factor of the leading m x m block of M into L; False if not positive."""
+    for j in range(m):
+        s = M[j, j]
+        for k in range(j):
+            s -= L[j, k] * L[j, k]
+        if not s > 0.0:
+            return False
+        d = math.sqrt(s)
+        L[j, j] = d
+        for i in range(j + 1, m):
+            s = M[i, j]
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            L[i, j] = s / d
+        for i in range(j):
+            L[i, j] = 0.0
+    return True
+
+
+@numba.njit(**_cache)
+def _cholesky_solve(L, n, B, ncols, X):
+    """Solve (L L^T) X = B for the first ncols columns of B (n x ncols) into X."""
+    for c in range(ncols):
+        for i in range(n):
+            s = B[i, c]
+            for k in range(i):
+                s -= L[i, k] * X[k, c]
+            X[i, c] = s / L[i, i]
+        for i in range(n - 1, -1, -1):
+            s = X[i, c]
+            for k in range(i + 1, n):
+                s -= L[k, i] * X[k, c]
+            X[i, c] = s / L[i, i]
+
+
+@numba.njit(**_cache)
+def end_effector_dynamics(A, b_minus_g, g_hold, J, h, m, scale, max_inertia,
+                          Lam, Jbar, mu, p):
+    r"""EEDPs of the first ``m`` rows of ``J``: eqs. (20), (25), (26) and (45), (46).
+
+    Args:
+        A: joint-space kinetic energy matrix (n, n).
+        b_minus_g: :math:`b - g` of eq. (4) (n,).
+        g_hold: torque that holds the arm against gravity, :math:`-g` (n,).
+        J: basic Jacobian (6, n); h: :math:`\dot J \dot q` (6,).
+        m: task size (6 or 3).
+        scale: (6,) coordinate scale (1 for linear rows, a length for angular ones).
+        max_inertia: cap on each effective inertia in scaled coordinates [kg].
+        Lam, Jbar, mu, p: outputs (6, 6), (n, 6), (6,), (6,); only the leading m used.
+
+    Returns:
+        REGULAR, CAPPED or NOT_POSITIVE.
+    """
+    n = A.shape[0]
+    LA = np.empty((n, n))
+    X = np.empty((n, m))  # A^-1 J^T
+    B = np.empty((n, m))
+    if not _cholesky(A, n, LA):
+        return NOT_POSITIVE
+    for i in range(n):
+        for c in range(m):
+            B[i, c] = J[c, i]
+    _cholesky_solve(LA, n, B, m, X)
+    # Scaled inverse task inertia  S J A^-1 J^T S, eq. (20)/(45) before inversion.
+    S = np.empty((m, m))
+    for i in range(m):
+        for j in range(m):
+            s = 0.0
+            for k in range(n):
+                s += J[i, k] * X[k, j]
+            S[i, j] = s * scale[i] * scale[j]
+    status = REGULAR
+    LS = np.empty((m, m))
+    ok = _cholesky(S, m, LS)
+    if ok:
+        # Invert through the factor: Lam~ = LS^-T LS^-1; written into Lam, then checked.
+        _cholesky_solve(LS, m, np.eye(m), m, Lam)
+        # Bound the largest eigenvalue by the trace and by Gershgorin's row sums.
+        trace = 0.0
+        rows = 0.0
+        for i in range(m):
+            trace += Lam[i, i]
+            row = 0.0
+            for j in range(m):
+                row += abs(Lam[i, j])
+            rows = max(rows, row)
+        ok = min(trace, rows) <= max_inertia  # no eigenvalue exceeds the cap: exact inverse
+    if not ok:
+        sigma, V = np.linalg.eigh(S)
+        for i in range(m):
+            if sigma[i] < 1.0 / max_inertia:
+                status = CAPPED
+            inertia = 1.0 / max(sigma[i], 1.0 / max_inertia)
+            for j in range(m):
+                V[j, i] *= math.sqrt(inertia)
+        for i in range(m):
+            for j in range(m):
+                s = 0.0
+                for k in range(m):
+                    s += V[i, k] * V[j, k]
+                Lam[i, j] = s
+    for i in range(m):
+        for j in range(m):
+            Lam[i, j] *= scale[i] * scale[j]
+    # eq. (46): Jbar = A^-1 J^T Lambda
+    for i in range(n):
+        for j in range(m):
+            s = 0.0
+            for k in range(m):
+                s += X[i, k] * Lam[k, j]
+            Jbar[i, j] = s
+    # eq. (25)/(45): mu = Jbar^T b - Lambda h;  eq. (26)/(45): p = Jbar^T g,  g = -g_hold
+    for i in range(m):
+        sb = 0.0
+        sg = 0.0
+        for k in range(n):
+            sb += Jbar[k, i] * (b_minus_g[k] - g_hold[k])  # b = (b - g) + g
+            sg -= Jbar[k, i] * g_hold[k]
+        sh = 0.0
+        for k in range(m):
+            sh += Lam[i, k] * h[k]
+        mu[i] = sb - sh
+        p[i] = sg
+    return status
+
+
+@numba.njit(**_cache)
+def _quat_from_matrix(R, out):
+    """Unit quaternion (w, x, y, z), w >= 0, of a rotation matrix (Shepperd's method)."""
+    t = R[0, 0] + R[1, 1] + R[2, 2]
+    if t > 0.0:
+        r = math.sqrt(1.0 + t)
+        s = 0.5 / r
+        out[0] = 0.5 * r
+        out[1] = (R[2, 1] - R[1, 2]) * s
+        out[2] = (R[0, 2] - R[2, 0]) * s
+        out[3] = (R[1, 0] - R[0, 1]) * s
+    elif R[0, 0] >= R[1, 1] and R[0, 0] >= R[2, 2]:
+        r = math.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
+        s = 0.5 / r
+        out[0] = (R[2, 1] - R[1, 2]) * s
+        out[1] = 0.5 * r
+        out[2] = (R[0, 1] + R[1, 0]) * s
+        out[3] = (R[0, 2] + R[2, 0]) * s
+    elif R[1, 1] >= R[2, 2]:
+        r = math.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2])
+        s = 0.5 / r
+        out[0] = (R[0, 2] - R[2, 0]) * s
+        out[1] = (R[0, 1] + R[1, 0]) * s
+        out[2] = 0.5 * r
+        out[3] = (R[1, 2] + R[2, 1]) * s
+    else:
+        r = math.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1])
+        s = 0.5 / r
+        out[0] = (R[1, 0] - R[0, 1]) * s
+        out[1] = (R[0, 2] + R[2, 0]) * s
+        out[2] = (R[1, 2] + R[2, 1]) * s
+        out[3] = 0.5 * r
+    if out[0] < 0.0:
+        for i in range(4):
+            out[i] = -out[i]
+
+
+@numba.njit(**_cache)
+def _orientation_error(qc, sp, out):
+    """Rotation vector of q_current (x) q_desired^*, shortest arc, into out[0:3]."""
+    cw, cx, cy, cz = qc[0], qc[1], qc[2], qc[3]
+    dw, dx, dy, dz = sp[3], -sp[4], -sp[5], -sp[6]  # conjugate of the desired
+    w = cw * dw - cx * dx - cy * dy - cz * dz
+    x = cw * dx + cx * dw + cy * dz - cz * dy
+    y = cw * dy - cx * dz + cy * dw + cz * dx
+    z = cw * dz + cx * dy - cy * dx + cz * dw
+    if w < 0.0:
+        w, x, y, z = -w, -x, -y, -z
+    s = math.sqrt(x * x + y * y + z * z)
+    k = 2.0 if s < 1e-12 else 2.0 * math.atan2(s, w) / s
+    out[0] = k * x
+    out[1] = k * y
+    out[2] = k * z
+
+
+@numba.njit(**_cache)
+def operational_law(A, b_minus_g, J, h, position, R, q, dq, sp, gains, m, posture, null_gains,
+                    capped, Lam, Jbar, mu, p, state, tau):
+    r"""Joint torques of the decoupling law: Figure 1, eqs. (17), (16), and section 13.
+
+    Args:
+        A, b_minus_g, J, h: as for :func:`end_effector_dynamics`.
+        position, R: tool position (3,) and rotation (3, 3), base frame.
+        q, dq: joint state (n,).
+        sp: the set-point row (19,).
+        gains: (6, 12), ``[K_p | K_v]``.
+        m: task size (6 pose, 3 position only).
+        posture: null-space rest posture (n,); null_gains: ``(k_p0, k_v0)``.
+        capped: whether the EEDPs were capped (the projector is then not zero).
+        Lam, Jbar, mu, p: the EEDPs from :func:`end_effector_dynamics`.
+        state: output (30,): ``[e(6), de(6), F_m(6), F(6), x_dot(6)]``, and scratch.
+        tau: output torques (n,).
+    """
+    n = A.shape[0]
+    e = state[0:6]
+    de = state[6:12]
+    F_m = state[12:18]
+    F = state[18:24]
+    xdot = state[24:30]
+    for i in range(6):
+        s = 0.0
+        for k in range(n):
+            s += J[i, k] * dq[k]
+        xdot[i] = s  # eq. (3)
+    for i in range(3):
+        e[i] = position[i] - sp[i]
+        de[i] = xdot[i] - sp[7 + i]
+    if m == 6:
+        qc = np.empty(4)
+        _quat_from_matrix(R, qc)
+        _orientation_error(qc, sp, e[3:6])
+        for i in range(3):
+            de[3 + i] = xdot[3 + i] - sp[10 + i]
+    else:
+        for i in range(3, 6):
+            e[i] = 0.0
+            de[i] = 0.0
+    # Figure 1: F_m = a_d - K_p e - K_v de
+    for i in range(m):
+        s = sp[13 + i]
+        for k in range(6):
+            s -= gains[i, k] * e[k] + gains[i, 6 + k] * de[k]
+        F_m[i] = s
+    # eq. (17): F = Lambda F_m + mu - p
+    for i in range(m):
+        s = mu[i] - p[i]
+        for k in range(m):
+            s += Lam[i, k] * F_m[k]
+        F[i] = s
+    # eq. (16): Gamma = J^T F
+    for k in range(n):
+        s = 0.0
+        for i in range(m):
+            s += J[i, k] * F[i]
+        tau[k] = s
+    if m < 6 or capped:
+        # Section 13: + (I - J^T Jbar^T) Gamma_0, Gamma_0 = A u_0 + b - g, with
+        # u_0 = -k_v0 dq (- k_p0 (q - q_0) in the redundant case): eqs. (34)-(37) at singularities.
+        u0 = np.empty(n)
+        g0 = np.empty(n)
+        for k in range(n):
+            u0[k] = -null_gains[1] * dq[k]
+            if m < 6:
+                u0[k] -= null_gains[0] * (q[k] - posture[k])
+        for i in range(n):
+            s = b_minus_g[i]
+            for k in range(n):
+                s += A[i, k] * u0[k]
+            g0[i] = s
+        for i in range(m):
+            s = 0.0
+            for k in range(n):
+                s += Jbar[k, i] * g0[k]
+            F[i] = s  # reuse: Jbar^T Gamma_0
+        for k in range(n):
+            s = g0[k]
+            for i in range(m):
+                s -= J[i, k] * F[i]
+            tau[k] += s
+
+
+@numba.njit(**_cache)
+def joint_law(A, b_minus_g, q, dq, joints, kp, kv, tau):
+    r"""Computed torque in joint space: :math:`\Gamma = A(\ddot q_d - K_p e - K_v \dot e) + b - g`."""
+    n = A.shape[0]
+    u = np.empty(n)
+    for k in range(n):
+        u[k] = joints[2, k] - kp * (q[k] - joints[0, k]) - kv * (dq[k] - joints[1, k])
+    for i in range(n):
+        s = b_minus_g[i]
+        for k in range(n):
+            s += A[i, k] * u[k]
+        tau[i] = s

@@ -1,0 +1,149 @@
+r"""End-effector dynamic parameters (EEDPs) from the joint-space model, sections 4-8 and 13.
+
+For the tool point's basic Jacobian :math:`J` (eq. 3: linear velocity first, then angular,
+both in the base frame) and the joint-space model of eq. (4),
+
+.. math:: A(q)\ddot q + b(q,\dot q) - g(q) = \Gamma
+
+the end effector obeys eq. (15)/(44), :math:`\Lambda \ddot x + \mu - p = F`, with
+
+.. math::
+    \Lambda = (J A^{-1} J^T)^{-1}                       \quad (20),(45) \\
+    \bar J = A^{-1} J^T \Lambda                          \quad (46) \\
+    \mu = \bar J^T b - \Lambda h, \quad h = \dot J \dot q  \quad (25),(45),(22) \\
+    p = \bar J^T g                                       \quad (26),(45)
+
+For a square non-singular :math:`J`, :math:`\bar J = J^{-1}` and these are eqs. (20), (25),
+(26); for a task of fewer coordinates (position only) they are the redundant forms (45).
+
+Signs: :math:`g` is the column of *gravity forces* of eq. (4), the negative of the gradient of
+the potential energy; Pinocchio's ``data.g`` is the torque that holds the arm against gravity,
+:math:`-g`. We follow eqs. (15) and (26); eq. (14) of the paper writes :math:`p` with the
+opposite sign, which (15) and (26) do not agree with.
+
+Robustness at singularities (section 8): where :math:`J A^{-1} J^T` loses rank the end
+effector's inertia along the singular direction tends to infinity. The inverse is taken in
+scaled coordinates :math:`\tilde x = S x` (:math:`S = \operatorname{diag}(1,1,1,L,L,L)`, so
+that every eigenvalue of :math:`\tilde\Lambda = S^{-1} \Lambda S^{-1}` is a mass [kg]) and
+each eigenvalue is capped:
+
+.. math:: \tilde\Lambda = \sum_i \min(1/\sigma_i,\, m_{max})\, v_i v_i^T,
+          \qquad S \Lambda^{-1} S = \sum_i \sigma_i v_i v_i^T
+
+The control thus keeps working in the directions that remain, the operational forces stay
+bounded, and :math:`J^T \Lambda J \preceq A`: the difference is where the joint-space
+dissipation of eqs. (34)-(37) acts. A Cholesky inverse is tried first and kept whenever
+a bound on its largest eigenvalue (the trace, or Gershgorin's largest row sum) is
+below :math:`m_{max}` (then no eigenvalue exceeds the cap), so the
+eigen-decomposition runs only near a singularity and the result is the same function.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from cosmos.control import _law
+from cosmos.errors import SimulationError
+from cosmos.robot import Robot
+
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+class ExactEEDP:
+    r"""The exact end-effector dynamic parameters of a robot's tool point, at every tick.
+
+    One call of :meth:`update` runs Pinocchio's ``computeAllTerms`` (kinematics, :math:`A`,
+    :math:`b - g`, :math:`g`, joint Jacobians, and the accelerations at :math:`\ddot q = 0`
+    from which :math:`h = \dot J \dot q` is read) and then forms :math:`\Lambda`,
+    :math:`\bar J`, :math:`\mu`, :math:`p` for the first ``m`` rows of the basic Jacobian
+    (6: pose; 3: position only) in one compiled call.
+
+    Args:
+        robot: the robot (its ``model`` and ``tool`` frame); used as given, not copied.
+        max_inertia: cap :math:`m_{max}` on the effective inertia near singularities [kg],
+            in scaled units.
+        orientation_length: the length :math:`L` [m] that scales angular coordinates so that
+            rotational inertias [kg m^2] compare with masses [kg].
+
+    Attributes (valid after :meth:`update`; base frame, SI units):
+        A: joint-space kinetic energy matrix (n, n) [kg m^2, kg m, kg].
+        b_minus_g: :math:`b - g` (n,) [N m] (Pinocchio's non-linear effects).
+        gravity_torque: :math:`-g`, the torque that holds the arm still (n,) [N m].
+        J: basic Jacobian of the tool point (6, n).
+        h: :math:`\dot J \dot q` (6,).
+        Lambda, Jbar, mu, p: the EEDPs, (m, m), (n, m), (m,), (m,) views.
+        capped: True when the inertia cap was active (near a singularity).
+        position, rotation: the tool point's position (3,) [m] and rotation matrix (3, 3).
+    """
+
+    def __init__(self, robot: Robot, max_inertia: float = 200.0,
+                 orientation_length: float = 0.1) -> None:
+        self.robot = robot
+        self.model = robot.model
+        self.data = self.model.createData()
+        self.frame = robot.tool_frame
+        self.max_inertia = float(max_inertia)
+        n = self.model.nv
+        self.scale = np.array([1.0, 1.0, 1.0] + [float(orientation_length)] * 3)
+        # Views into Pinocchio's data: refreshed in place by every computeAllTerms.
+        self.A = self.data.M
+        self.b_minus_g = self.data.nle
+        self.gravity_torque = self.data.g
+        self.J = np.zeros((6, n))
+        self.h = np.zeros(6)
+        self.position = np.zeros(3)
+        self.rotation = np.eye(3)
+        self._Lambda = np.zeros((6, 6))
+        self._Jbar = np.zeros((n, 6))
+        self._mu = np.zeros(6)
+        self._p = np.zeros(6)
+        self.m = 6
+        self.capped = False
+
+    @property
+    def Lambda(self) -> np.ndarray:
+        """Task kinetic energy matrix, eq. (20)/(45), (m, m)."""
+        return self._Lambda[:self.m, :self.m]
+
+    @property
+    def Jbar(self) -> np.ndarray:
+        """Dynamically consistent inverse of J, eq. (46), (n, m)."""
+        return self._Jbar[:, :self.m]
+
+    @property
+    def mu(self) -> np.ndarray:
+        """Centrifugal and Coriolis forces in the task, eq. (25)/(45), (m,)."""
+        return self._mu[:self.m]
+
+    @property
+    def p(self) -> np.ndarray:
+        """Gravity forces in the task, eq. (26)/(45), (m,)."""
+        return self._p[:self.m]
+
+    def kinematics(self, q: np.ndarray, dq: np.ndarray) -> None:
+        """Run the rigid-body computations at ``(q, dq)``: A, b - g, g, J, h and the tool pose."""
+        model, data, frame = self.model, self.data, self.frame
+        pin.computeAllTerms(model, data, q, dq)
+        placement = pin.updateFramePlacement(model, data, frame)
+        self.position = placement.translation
+        self.rotation = placement.rotation
+        self.J = pin.getFrameJacobian(model, data, frame, _LWA)
+        self.h = pin.getFrameClassicalAcceleration(model, data, frame, _LWA).vector  # eq. (22)
+
+    def update(self, q: np.ndarray, dq: np.ndarray, m: int = 6) -> None:
+        """Compute the EEDPs at ``(q, dq)`` for the first ``m`` task coordinates (6 or 3).
+
+        Raises:
+            SimulationError: if the joint-space kinetic energy matrix is not positive
+                definite (a broken model or a non-finite state).
+        """
+        self.kinematics(q, dq)
+        self.m = m
+        status = _law.end_effector_dynamics(
+            self.A, self.b_minus_g, self.gravity_torque, self.J, self.h, m, self.scale,
+            self.max_inertia, self._Lambda, self._Jbar, self._mu, self._p)
+        if status == _law.NOT_POSITIVE:
+            raise SimulationError(f"the joint-space mass matrix is not positive definite at "
+                                  f"q = {np.asarray(q).tolist()}")
+        self.capped = status == _law.CAPPED

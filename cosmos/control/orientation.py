@@ -1,0 +1,115 @@
+r"""Orientation by Euler parameters (unit quaternions) and the angular error vector.
+
+Quaternions are stored as ``(w, x, y, z)`` with ``w`` the scalar part, the order the language
+uses. No minimal representation is used anywhere, so no orientation is a singularity of
+representation (section 3 of the paper): interpolation, errors and rates are all computed
+from Euler parameters.
+
+The angular error between a current orientation :math:`R` and a desired one :math:`R_d` is the
+rotation vector of :math:`R R_d^T` (base frame), taken on the shortest arc:
+
+.. math:: \delta\theta = 2\,\operatorname{atan2}(\lVert \epsilon \rVert, \eta)\,
+          \frac{\epsilon}{\lVert\epsilon\rVert},
+          \quad (\eta, \epsilon) = \pm\, q \otimes q_d^{*},\ \eta \ge 0
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import numpy.typing as npt
+import pinocchio as pin
+
+from cosmos import _checks
+from cosmos.errors import ArgumentError
+
+
+def quat_from_matrix(rotation: npt.ArrayLike) -> np.ndarray:
+    """Unit quaternion ``(w, x, y, z)`` of a rotation matrix (3, 3), with ``w >= 0``."""
+    xyzw = pin.Quaternion(np.asarray(rotation, dtype=float)).coeffs()
+    wxyz = np.array([xyzw[3], xyzw[0], xyzw[1], xyzw[2]])
+    return wxyz if wxyz[0] >= 0.0 else -wxyz
+
+
+def matrix_from_quat(quat: npt.ArrayLike) -> np.ndarray:
+    """Rotation matrix (3, 3) of a unit quaternion ``(w, x, y, z)``."""
+    w, x, y, z = (float(c) for c in quat)
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def normalize_quat(quat: npt.ArrayLike, name: str = "quaternion") -> np.ndarray:
+    """Return ``quat`` (4,) scaled to unit length; a zero quaternion is an :class:`ArgumentError`."""
+    q = _checks.vector(name, quat, 4)
+    norm = float(np.linalg.norm(q))
+    if norm < 1e-9:
+        raise ArgumentError(name, "a quaternion of non-zero length (w, x, y, z)", f"{q.tolist()}")
+    return q / norm
+
+
+def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product ``a ⊗ b`` of two quaternions ``(w, x, y, z)``."""
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return np.array([
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    ])
+
+
+def quat_conjugate(q: np.ndarray) -> np.ndarray:
+    """Conjugate (inverse of a unit quaternion) ``(w, -x, -y, -z)``."""
+    return np.array([q[0], -q[1], -q[2], -q[3]])
+
+
+def quat_from_rotation_vector(rotvec: npt.ArrayLike) -> np.ndarray:
+    """Unit quaternion of the rotation ``theta * u`` given as a rotation vector (3,) [rad]."""
+    v = np.asarray(rotvec, dtype=float)
+    angle = float(np.linalg.norm(v))
+    if angle < 1e-12:
+        return np.array([1.0, 0.5 * v[0], 0.5 * v[1], 0.5 * v[2]]) / math.sqrt(1 + 0.25 * angle**2)
+    s = math.sin(0.5 * angle) / angle
+    return np.array([math.cos(0.5 * angle), s * v[0], s * v[1], s * v[2]])
+
+
+def quat_from_axis_angle(axis: npt.ArrayLike, angle: float) -> np.ndarray:
+    """Unit quaternion of a rotation by ``angle`` [rad] about ``axis`` (3,), any non-zero length."""
+    u = _checks.direction("axis", axis)
+    return quat_from_rotation_vector(u * float(angle))
+
+
+def rotation_vector(q: np.ndarray) -> np.ndarray:
+    """Rotation vector ``theta * u`` (3,) [rad] of a unit quaternion, on the shortest arc."""
+    w, x, y, z = q
+    if w < 0.0:
+        w, x, y, z = -w, -x, -y, -z
+    s = math.sqrt(x * x + y * y + z * z)
+    if s < 1e-12:
+        return np.array([2.0 * x, 2.0 * y, 2.0 * z])
+    k = 2.0 * math.atan2(s, w) / s
+    return np.array([k * x, k * y, k * z])
+
+
+def orientation_error(q_current: np.ndarray, q_desired: np.ndarray) -> np.ndarray:
+    """Angular error vector (3,) [rad], base frame: the rotation vector of ``R R_d^T``.
+
+    Zero when the orientations agree; for a rotation by ``theta`` about ``u`` from the
+    desired to the current orientation it is ``theta * u`` with ``0 <= theta <= pi``.
+    """
+    return rotation_vector(quat_multiply(q_current, quat_conjugate(q_desired)))
+
+
+def quat_from_rpy(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    """Quaternion of ``R = Rz(yaw) Ry(pitch) Rx(roll)`` (fixed base axes x, y, z; URDF) [rad]."""
+    return quat_from_matrix(pin.rpy.rpyToMatrix(float(roll), float(pitch), float(yaw)))
+
+
+def rpy_from_quat(q: npt.ArrayLike) -> np.ndarray:
+    """``(roll, pitch, yaw)`` [rad] of a quaternion, inverse of :func:`quat_from_rpy`."""
+    return np.asarray(pin.rpy.matrixToRpy(matrix_from_quat(q)))

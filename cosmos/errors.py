@@ -1,0 +1,109 @@
+"""The package's exceptions: one root, with the context a user needs to act on them.
+
+Every error that COSMOS raises on purpose derives from :class:`CosmosError`. Errors tied to a
+place in a program (:class:`SourceError` and its subclasses) carry the file, line, column and
+source line, and render themselves in the ``file:line:col: error: message`` form with a caret
+under the offending text.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+class CosmosError(Exception):
+    """Root of every error raised by COSMOS."""
+
+
+class ArgumentError(CosmosError, ValueError):
+    """A public function or constructor got a value it cannot use.
+
+    Attributes:
+        argument: the name of the offending argument.
+        expected: what would have been valid.
+        got: a short description of what was passed.
+    """
+
+    def __init__(self, argument: str, expected: str, got: str) -> None:
+        self.argument = argument
+        self.expected = expected
+        self.got = got
+        super().__init__(f"{argument}: expected {expected}, got {got}")
+
+
+class SimulationError(CosmosError):
+    """The simulated arm reached a state it cannot continue from (NaN, infinite, blown up)."""
+
+
+@dataclass(frozen=True)
+class SourceLocation:
+    """A place in a program's source text; ``line`` and ``column`` count from 1."""
+
+    file: str
+    line: int
+    column: int
+    end_column: int | None = None
+    source_line: str = ""
+
+    def caret(self) -> str:
+        """The source line and a caret line under the offending text (no trailing newline)."""
+        text = self.source_line.rstrip("\r\n").expandtabs(1)
+        if not text.strip():
+            return ""
+        width = 1
+        if self.end_column is not None and self.end_column > self.column:
+            width = self.end_column - self.column
+        width = max(1, min(width, len(text) - self.column + 1))
+        return f"    {text}\n    {' ' * (self.column - 1)}{'^' * width}"
+
+
+class SourceError(CosmosError):
+    """An error at a place in a program: renders as ``file:line:col: error: message``."""
+
+    kind = "error"
+
+    def __init__(self, message: str, location: SourceLocation | None) -> None:
+        self.message = message
+        self.location = location
+        super().__init__(self.render())
+
+    @property
+    def line(self) -> int | None:
+        """Line of the error, from 1 (None if the error has no place)."""
+        return self.location.line if self.location else None
+
+    @property
+    def column(self) -> int | None:
+        """Column of the error, from 1 (None if the error has no place)."""
+        return self.location.column if self.location else None
+
+    def render(self) -> str:
+        """The error as the user sees it: position, message, source line and caret."""
+        if self.location is None:
+            return f"{self.kind}: {self.message}"
+        loc = self.location
+        head = f"{loc.file}:{loc.line}:{loc.column}: {self.kind}: {self.message}"
+        caret = loc.caret()
+        return f"{head}\n{caret}" if caret else head
+
+
+class CosmosSyntaxError(SourceError):
+    """The program text does not follow the grammar."""
+
+
+class CompileError(SourceError):
+    """The program parses but means something impossible (unknown name, wrong unit, unreachable)."""
+
+
+class ProgramErrors(CosmosError):
+    """Every error found in one pass over a program, in source order."""
+
+    def __init__(self, errors: list[SourceError]) -> None:
+        self.errors = list(errors)
+        super().__init__("\n".join(e.render() for e in self.errors))
+
+
+class ExecutionError(SourceError):
+    """A statement failed while the program ran; the arm was left holding its pose."""
+
+    kind = "runtime error"

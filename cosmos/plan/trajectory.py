@@ -1,0 +1,119 @@
+r"""Set-point generation: straight lines in operational space and joint-space moves.
+
+A Cartesian move goes along the straight line from :math:`p_0` to :math:`p_1` and turns on the
+shortest arc from :math:`q_0` to :math:`q_1`, both following the quintic time profile
+
+.. math:: s(\tau) = 10\tau^3 - 15\tau^4 + 6\tau^5, \quad \tau = t / T
+
+which has zero velocity and acceleration at both ends. With the relative rotation
+:math:`q_1 \otimes q_0^{*} = \exp(\tfrac12 \theta u)` (base frame), the set-point is
+
+.. math::
+    p_d = p_0 + s\,(p_1 - p_0),\quad q_d = \exp(\tfrac12 s\theta u) \otimes q_0,\quad
+    \omega_d = \dot s\,\theta u,\quad \dot\omega_d = \ddot s\,\theta u
+
+The samples for every servo tick are computed once, when the move starts, as arrays; the
+servo loop only copies one row per tick.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import numpy.typing as npt
+
+from cosmos import _checks
+from cosmos.control import orientation as ori
+from cosmos.control import setpoint as sp
+from cosmos.control.setpoint import CARTESIAN_SIZE
+
+
+def quintic(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    r"""The quintic profile :math:`s(\tau)` and its derivatives in :math:`\tau`, for tau in [0, 1]."""
+    tau = np.clip(tau, 0.0, 1.0)
+    s = tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)
+    ds = 30.0 * tau**2 * (1.0 - tau) ** 2
+    dds = 60.0 * tau * (1.0 - tau) * (1.0 - 2.0 * tau)
+    return s, ds, dds
+
+
+class CartesianLine:
+    """A straight-line move of the tool point with the orientation on the shortest arc.
+
+    Args:
+        p0, p1: start and end positions (3,) [m], base frame.
+        q0, q1: start and end orientations, unit quaternions (w, x, y, z).
+        duration: time of the move [s] (> 0).
+    """
+
+    def __init__(self, p0: npt.ArrayLike, q0: npt.ArrayLike, p1: npt.ArrayLike,
+                 q1: npt.ArrayLike, duration: float) -> None:
+        self.p0 = _checks.vector("p0", p0, 3)
+        self.p1 = _checks.vector("p1", p1, 3)
+        self.q0 = ori.normalize_quat(q0, "q0")
+        self.q1 = ori.normalize_quat(q1, "q1")
+        self.duration = _checks.positive("duration", duration)
+        # Rotation from q0 to q1 in the base frame, on the shortest arc.
+        self.rotation = ori.rotation_vector(ori.quat_multiply(self.q1, ori.quat_conjugate(self.q0)))
+
+    def samples(self, rate: float) -> np.ndarray:
+        """Set-point rows (N, 19) at ``rate`` [Hz] from t = 0 to t = duration inclusive."""
+        n = int(round(self.duration * rate)) + 1
+        return self.at(np.arange(n) / rate)
+
+    def at(self, t: npt.ArrayLike) -> np.ndarray:
+        """Set-point rows (len(t), 19) at the times ``t`` [s] (clamped to the move)."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        T = self.duration
+        s, ds, dds = quintic(t / T)
+        ds, dds = ds / T, dds / T**2
+        rows = np.zeros((t.size, CARTESIAN_SIZE))
+        delta = self.p1 - self.p0
+        rows[:, sp.POSITION] = self.p0 + s[:, None] * delta
+        rows[:, sp.VELOCITY] = ds[:, None] * delta
+        rows[:, sp.ACCELERATION] = dds[:, None] * delta
+        theta = float(np.linalg.norm(self.rotation))
+        if theta > 1e-12:
+            axis = self.rotation / theta
+            half = 0.5 * s * theta
+            # q(s) = exp(s theta u / 2) (x) q0, written out for all s at once.
+            rel = np.column_stack([np.cos(half), np.sin(half)[:, None] * axis])
+            rows[:, sp.ORIENTATION] = _multiply_many(rel, self.q0)
+            rows[:, sp.ANGULAR_VELOCITY] = (ds * theta)[:, None] * axis
+            rows[:, sp.ANGULAR_ACCELERATION] = (dds * theta)[:, None] * axis
+        else:
+            rows[:, sp.ORIENTATION] = self.q1
+        return rows
+
+
+def _multiply_many(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton products ``a[i] (x) b`` for quaternions a (N, 4) and b (4,)."""
+    aw, ax, ay, az = a.T
+    bw, bx, by, bz = b
+    return np.column_stack([
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    ])
+
+
+class JointMove:
+    """A joint-space move from ``q0`` to ``q1`` (n,) [rad] in ``duration`` [s], quintic in time."""
+
+    def __init__(self, q0: npt.ArrayLike, q1: npt.ArrayLike, duration: float) -> None:
+        self.q0 = np.array(q0, dtype=float)
+        self.q1 = _checks.vector("q1", q1, self.q0.size)
+        self.duration = _checks.positive("duration", duration)
+
+    def samples(self, rate: float) -> np.ndarray:
+        """Joint set-points (N, 3, n): angle, rate, acceleration, from t = 0 to duration."""
+        n = int(round(self.duration * rate)) + 1
+        t = np.arange(n) / rate
+        T = self.duration
+        s, ds, dds = quintic(t / T)
+        delta = self.q1 - self.q0
+        out = np.empty((n, 3, self.q0.size))
+        out[:, 0] = self.q0 + s[:, None] * delta
+        out[:, 1] = (ds / T)[:, None] * delta
+        out[:, 2] = (dds / T**2)[:, None] * delta
+        return out

@@ -1,0 +1,5 @@
+"""The simulated arm: the torque interface the servo loop drives when no real arm is attached."""
+
+from cosmos.sim.simulator import Simulator
+
+__all__ = ["Simulator"]

@@ -1,0 +1,61 @@
+"""Compiled arithmetic of the simulator's step (numba): saturation, friction, integration, stops."""
+
+from __future__ import annotations
+
+import math
+
+import numba
+
+_cache = {"cache": True, "nogil": True}
+
+
+@numba.njit(**_cache)
+def saturate(tau, limit, out):
+    """Clip each ``tau[i]`` to ``[-limit[i], limit[i]]`` into ``out``; False if one is not finite."""
+    for i in range(tau.size):
+        if not math.isfinite(tau[i]):
+            return False
+        out[i] = min(max(tau[i], -limit[i]), limit[i])
+    return True
+
+
+@numba.njit(**_cache)
+def friction(dq, viscous, coulomb, velocity_scale, tau_in, out):
+    """``out = tau_in - B dq - Tc(dq) tanh(dq / v_s)``: viscous and smoothed Coulomb friction.
+
+    ``coulomb`` (n, 2) holds the Coulomb torque for positive and for negative motion.
+    """
+    for i in range(dq.size):
+        smooth = math.tanh(dq[i] / velocity_scale)
+        level = coulomb[i, 0] if smooth > 0.0 else -coulomb[i, 1]
+        out[i] = tau_in[i] - viscous[i] * dq[i] - level * smooth
+
+
+@numba.njit(**_cache)
+def integrate(q, dq, ddq, dt, lower, upper, max_rate):
+    """One semi-implicit Euler step with hard stops at the joint limits.
+
+    ``dq += ddq dt; q += dq dt``; a joint that passes a limit is put back on it and its
+    velocity into the limit removed (an inelastic stop).
+
+    Returns:
+        False, leaving ``q`` and ``dq`` untouched, if ``ddq`` is not finite or the new rate
+        of some joint exceeds ``max_rate`` [rad/s] (the state has blown up); True otherwise.
+    """
+    n = q.size
+    for i in range(n):
+        rate = dq[i] + ddq[i] * dt
+        if not (math.isfinite(rate) and abs(rate) <= max_rate):
+            return False
+    for i in range(n):
+        dq[i] += ddq[i] * dt
+        q[i] += dq[i] * dt
+        if q[i] < lower[i]:
+            q[i] = lower[i]
+            if dq[i] < 0.0:
+                dq[i] = 0.0
+        elif q[i] > upper[i]:
+            q[i] = upper[i]
+            if dq[i] > 0.0:
+                dq[i] = 0.0
+    return True

@@ -1,0 +1,145 @@
+r"""The simulated arm: forward dynamics of eq. (4) integrated at a fixed step.
+
+.. math:: A(q)\ddot q + b(q,\dot q) - g(q) = \Gamma_{sat} + J_{tool}^T F_{ext} - \Gamma_{friction}
+
+Each call of :meth:`Simulator.step` holds the commanded torque for one servo period (a
+zero-order hold, as a real torque interface does) and integrates the arm over that period in
+``substeps`` fixed steps of semi-implicit Euler, with Pinocchio's articulated-body algorithm
+for :math:`\ddot q` (rotor inertia included as the model's armature). The torque is saturated
+at the actuators' limits; the joints meet hard stops at their limits (an inelastic contact:
+the position is held at the stop and the velocity into it removed). Friction (viscous and
+Coulomb, reflected through the gears) is modelled when ``friction=True``; it is off by
+default because the controller's model, like the paper's, has none.
+
+Simulated time advances only with :meth:`step`; it has no relation to wall time.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import numpy.typing as npt
+import pinocchio as pin
+
+from cosmos import _checks
+from cosmos.errors import ArgumentError, SimulationError
+from cosmos.sim import _integrate
+from cosmos.robot import Robot
+
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+class Simulator:
+    """A simulated manipulator with a torque interface.
+
+    Args:
+        robot: the robot to simulate (the simulator keeps its own copy of its model).
+        dt: integration step [s].
+        period: servo period [s] that one :meth:`step` advances; a whole number of ``dt``.
+        q0: initial joint angles (n,) [rad]; default: the ``home`` posture.
+        friction: model the joints' viscous and Coulomb friction.
+        friction_velocity: velocity scale [rad/s] over which Coulomb friction is smoothed.
+        max_rate: a joint rate [rad/s] above which the state counts as blown up.
+
+    Attributes:
+        t: simulated time [s].
+        q: joint angles (n,) [rad] (read only: use :meth:`reset` to set them).
+        dq: joint rates (n,) [rad/s].
+        tau: the torque applied in the last step, after saturation (n,) [N m].
+        force: the external force on the tool point (3,) [N], base frame.
+    """
+
+    def __init__(self, robot: Robot, dt: float = 5e-4, period: float = 1e-3,
+                 q0: npt.ArrayLike | None = None, *, friction: bool = False,
+                 friction_velocity: float = 0.01, max_rate: float = 100.0) -> None:
+        self.robot = robot.copy()
+        self.model = self.robot.model
+        self.data = self.model.createData()
+        self.friction = bool(friction)
+        self.friction_velocity = _checks.positive("friction_velocity", friction_velocity)
+        n = self.robot.nv
+        self.q = np.zeros(n)
+        self.dq = np.zeros(n)
+        self.tau = np.zeros(n)
+        self.force = np.zeros(3)
+        self._tau_total = np.zeros(n)
+        self._lower = self.robot.lower
+        self._upper = self.robot.upper
+        self._limit = self.robot.torque_limit
+        self._viscous = self.robot.viscous_friction
+        self._coulomb = np.ascontiguousarray(self.robot.coulomb_friction)
+        self.max_rate = _checks.positive("max_rate", max_rate)
+        self.t = 0.0
+        self.set_timing(dt, period)
+        self.reset(self.robot.posture("home") if q0 is None else q0)
+
+    def set_timing(self, dt: float, period: float) -> None:
+        """Integrate at ``dt`` [s] with ``period`` [s] per :meth:`step` (a multiple of ``dt``)."""
+        dt = _checks.positive("dt", dt)
+        period = _checks.positive("period", period)
+        substeps = round(period / dt)
+        if substeps < 1 or abs(substeps * dt - period) > 1e-9 * period:
+            raise ArgumentError(
+                "period", f"a whole number of integration steps dt = {dt:g} s", f"{period:g} s")
+        self.dt, self.period, self.substeps = dt, period, substeps
+
+    def reset(self, q: npt.ArrayLike, dq: npt.ArrayLike | None = None, t: float = 0.0) -> None:
+        """Put the arm at ``q`` (n,) [rad] with rates ``dq`` (default: at rest) at time ``t``."""
+        self.q[:] = self.robot.check_configuration(q, "q")
+        self.dq[:] = 0.0 if dq is None else _checks.vector("dq", dq, self.robot.nv)
+        self.tau[:] = 0.0
+        self.force[:] = 0.0
+        self.t = float(t)
+
+    def set_tool(self, offset_flange: npt.ArrayLike) -> None:
+        """Apply external forces at ``offset_flange`` (3,) [m] in the flange frame from now on."""
+        self.robot.set_tool(offset_flange)
+
+    def apply_force(self, force_world: npt.ArrayLike) -> None:
+        """Push the tool point with ``force_world`` (3,) [N], base frame, until changed."""
+        self.force[:] = _checks.vector("force", force_world, 3)
+
+    def step(self, tau: np.ndarray) -> None:
+        """Apply ``tau`` (n,) [N m] for one servo period, saturated at the torque limits.
+
+        Raises:
+            SimulationError: if the state blows up (a non-finite acceleration, or a joint rate
+                above ``max_rate``); the message gives the time and the state, and the arm is
+                left in the last finite state.
+        """
+        if tau.shape != self.tau.shape:
+            raise ArgumentError("tau", f"a vector of {self.tau.size} torques", f"shape {tau.shape}")
+        if not _integrate.saturate(tau, self._limit, self.tau):
+            raise SimulationError(f"the torque command is not finite at t = {self.t:.4f} s: "
+                                  f"{np.asarray(tau).tolist()} N m")
+        model, data, q, dq, dt = self.model, self.data, self.q, self.dq, self.dt
+        pushing = self.force.any()
+        applied = self.tau
+        for _ in range(self.substeps):
+            if pushing or self.friction:
+                applied = self._tau_total
+                applied[:] = self.tau
+                if pushing:
+                    J = pin.computeFrameJacobian(model, data, q, self.robot.tool_frame, _LWA)
+                    applied += J[:3].T @ self.force  # + J^T F_ext, eq. (4)
+                if self.friction:
+                    _integrate.friction(dq, self._viscous, self._coulomb,
+                                        self.friction_velocity, applied, applied)
+            ddq = pin.aba(model, data, q, dq, applied)
+            if not _integrate.integrate(q, dq, ddq, dt, self._lower, self._upper,
+                                        self.max_rate):
+                raise SimulationError(
+                    f"the simulated arm blew up at t = {self.t:.4f} s: joint accelerations "
+                    f"{np.round(ddq, 3).tolist()} rad/s^2 at q = {np.round(q, 4).tolist()} rad, "
+                    f"dq = {np.round(dq, 4).tolist()} rad/s, under the torque "
+                    f"{np.round(self.tau, 3).tolist()} N m")
+        self.t += self.period
+
+    def tool_pose(self) -> pin.SE3:
+        """The tool point's pose in the base frame."""
+        pin.forwardKinematics(self.model, self.data, self.q)
+        return pin.updateFramePlacement(self.model, self.data, self.robot.tool_frame)
+
+    def tool_velocity(self) -> np.ndarray:
+        """The tool point's twist ``(v, omega)`` (6,) [m/s, rad/s], base frame."""
+        pin.forwardKinematics(self.model, self.data, self.q, self.dq)
+        return pin.getFrameVelocity(self.model, self.data, self.robot.tool_frame, _LWA).vector

@@ -1,0 +1,62 @@
+"""Euler parameters: conversions, the angular error vector, and shortest arcs."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from cosmos.control import orientation as ori
+from cosmos.errors import ArgumentError
+
+
+def random_rotations(count, seed=0):
+    rng = np.random.default_rng(seed)
+    return [pin.exp3(rng.normal(size=3) * 1.5) for _ in range(count)]
+
+
+def test_matrix_and_quaternion_round_trip():
+    for R in random_rotations(50):
+        q = ori.quat_from_matrix(R)
+        assert q[0] >= 0.0
+        assert np.isclose(np.linalg.norm(q), 1.0)
+        assert np.allclose(ori.matrix_from_quat(q), R, atol=1e-12)
+
+
+def test_rpy_follows_the_urdf_convention():
+    roll, pitch, yaw = np.radians([30.0, -20.0, 110.0])
+    expected = pin.utils.rotate("z", yaw) @ pin.utils.rotate("y", pitch) @ pin.utils.rotate("x", roll)
+    assert np.allclose(ori.matrix_from_quat(ori.quat_from_rpy(roll, pitch, yaw)), expected)
+    assert np.allclose(ori.rpy_from_quat(ori.quat_from_rpy(roll, pitch, yaw)), [roll, pitch, yaw])
+
+
+def test_error_vector_is_the_rotation_from_desired_to_current():
+    for R_d in random_rotations(20, seed=1):
+        rotvec = np.array([0.3, -1.1, 2.0])  # 2.3 rad, beyond a quarter turn
+        R = pin.exp3(rotvec) @ R_d
+        error = ori.orientation_error(ori.quat_from_matrix(R), ori.quat_from_matrix(R_d))
+        assert np.allclose(error, rotvec, atol=1e-10)
+
+
+def test_error_takes_the_shortest_arc_and_ignores_the_quaternion_sign():
+    q_d = ori.quat_from_axis_angle([0, 0, 1], 0.0)
+    q = ori.quat_from_axis_angle([0, 0, 1], np.radians(350.0))  # 10 degrees the other way
+    assert np.allclose(ori.orientation_error(q, q_d), [0, 0, -np.radians(10.0)])
+    assert np.allclose(ori.orientation_error(-q, q_d), [0, 0, -np.radians(10.0)])
+
+
+def test_no_orientation_is_a_singularity_of_representation():
+    # Gimbal-lock orientations of Euler angles (pitch = +-90 deg) behave like any other.
+    for pitch in (np.pi / 2, -np.pi / 2):
+        q = ori.quat_from_rpy(0.4, pitch, -0.7)
+        small = ori.quat_multiply(ori.quat_from_rotation_vector([1e-4, -2e-4, 3e-4]), q)
+        assert np.allclose(ori.orientation_error(small, q), [1e-4, -2e-4, 3e-4], atol=1e-12)
+
+
+def test_zero_length_axis_and_quaternion_are_refused():
+    with pytest.raises(ArgumentError, match="axis: expected a direction of non-zero length"):
+        ori.quat_from_axis_angle([0, 0, 0], 1.0)
+    with pytest.raises(ArgumentError, match="quaternion"):
+        ori.normalize_quat([0, 0, 0, 0])
+    with pytest.raises(ArgumentError, match="finite"):
+        ori.normalize_quat([1, np.nan, 0, 0])
