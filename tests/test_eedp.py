@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -93,9 +95,11 @@ def test_p_is_the_gradient_of_the_potential_energy(arm):
 def wrist_locked(robot: Robot) -> Robot:
     """The first three joints only (wrist locked): x = the flange position is a coordinate set."""
     reduced = pin.buildReducedModel(robot.model, [4, 5, 6], robot.posture("home"))
-    return Robot(robot.name, reduced, robot.lower[:3], robot.upper[:3], robot.torque_limit[:3],
-                 robot.viscous_friction[:3], robot.coulomb_friction[:3],
-                 {"home": robot.posture("home")[:3]})
+    spec = robot.spec
+    three = dataclasses.replace(
+        spec, dh=spec.dh[:3], lower=spec.lower[:3], upper=spec.upper[:3],
+        torque_limit=spec.torque_limit[:3], postures={"home": spec.posture("home")[:3]})
+    return Robot(three, model=reduced)
 
 
 def test_mu_is_the_lagrangian_coriolis_term_of_eq_13():

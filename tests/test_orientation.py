@@ -25,7 +25,8 @@ def test_matrix_and_quaternion_round_trip():
 
 def test_rpy_follows_the_urdf_convention():
     roll, pitch, yaw = np.radians([30.0, -20.0, 110.0])
-    expected = pin.utils.rotate("z", yaw) @ pin.utils.rotate("y", pitch) @ pin.utils.rotate("x", roll)
+    rotate = pin.utils.rotate
+    expected = rotate("z", yaw) @ rotate("y", pitch) @ rotate("x", roll)
     assert np.allclose(ori.matrix_from_quat(ori.quat_from_rpy(roll, pitch, yaw)), expected)
     assert np.allclose(ori.rpy_from_quat(ori.quat_from_rpy(roll, pitch, yaw)), [roll, pitch, yaw])
 

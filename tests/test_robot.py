@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -15,24 +17,6 @@ HOME = np.radians([0.0, 45.0, -180.0, 0.0, 45.0, 0.0])
 GRAVITY_TORQUE = np.array([0.0, 31.6399, 6.0351, 0.0, 0.0283, 0.0])
 A_DIAGONAL = np.array([3.6594, 4.4137, 0.9378, 0.1925, 0.1713, 0.1941])
 LAMBDA_DIAGONAL = np.array([17.2954, 12.1909, 13.3348, 0.1941, 0.1713, 0.5791])
-DH = [  # d, a, alpha
-    (0.67183, 0.0, np.pi / 2), (0.0, 0.4318, 0.0), (0.15005, 0.0203, -np.pi / 2),
-    (0.4318, 0.0, np.pi / 2), (0.0, 0.0, -np.pi / 2), (0.0, 0.0, 0.0),
-]
-
-
-def dh_forward(q: np.ndarray) -> np.ndarray:
-    """Flange pose (4, 4) by multiplying standard DH matrices: independent of Pinocchio."""
-    T = np.eye(4)
-    for (d, a, alpha), theta in zip(DH, q, strict=True):
-        ct, st, ca, sa = np.cos(theta), np.sin(theta), np.cos(alpha), np.sin(alpha)
-        T = T @ np.array([[ct, -st * ca, st * sa, a * ct],
-                          [st, ct * ca, -ct * sa, a * st],
-                          [0.0, sa, ca, d],
-                          [0.0, 0.0, 0.0, 1.0]])
-    return T
-
-
 def close_relative(value, reference, rel=1e-3):
     """Within 1e-3 relative, or within the rounding of the 4-decimal reference (0.5e-4)."""
     value, reference = np.asarray(value), np.asarray(reference)
@@ -48,14 +32,15 @@ def test_flange_at_home_matches_the_published_position():
     assert np.allclose(flange.rotation[:, 2], [1.0, 0.0, 0.0], atol=1e-9)  # z along base +x
 
 
-def test_kinematics_agree_with_plain_dh_products_everywhere():
+def test_pinocchio_model_agrees_with_the_table_s_dh_products_everywhere():
     robot = puma560()
     data = robot.model.createData()
     rng = np.random.default_rng(1)
     for _ in range(50):
         q = rng.uniform(robot.lower, robot.upper)
         pin.framesForwardKinematics(robot.model, data, q)
-        assert np.allclose(data.oMf[robot.flange_frame].homogeneous, dh_forward(q), atol=1e-12)
+        expected = robot.spec.flange_transform(q)
+        assert np.allclose(data.oMf[robot.flange_frame].homogeneous, expected, atol=1e-12)
 
 
 def test_gravity_torque_at_home_matches_the_reference():
@@ -104,17 +89,11 @@ def test_link_frames_are_the_dh_frames():
     data = robot.model.createData()
     q = np.radians([10, 20, -30, 40, -50, 60])
     pin.framesForwardKinematics(robot.model, data, q)
-    T = np.eye(4)
-    for i, ((d, a, alpha), theta) in enumerate(zip(DH, q, strict=True), start=1):
-        T = T @ dh_forward_single(d, a, alpha, theta)
+    for i in range(1, 7):
+        partial = dataclasses.replace(robot.spec, dh=robot.spec.dh[:i])
         frame = robot.model.getFrameId(f"link{i}")
-        assert np.allclose(data.oMf[frame].homogeneous, T, atol=1e-12)
-
-
-def dh_forward_single(d, a, alpha, theta):
-    ct, st, ca, sa = np.cos(theta), np.sin(theta), np.cos(alpha), np.sin(alpha)
-    return np.array([[ct, -st * ca, st * sa, a * ct], [st, ct * ca, -ct * sa, a * st],
-                     [0.0, sa, ca, d], [0.0, 0.0, 0.0, 1.0]])
+        assert np.allclose(data.oMf[frame].homogeneous, partial.flange_transform(q[:i]),
+                           atol=1e-12)
 
 
 def test_tool_point_is_offset_in_the_flange_frame():

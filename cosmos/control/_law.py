@@ -23,10 +23,9 @@ REGULAR = 0  # the exact inverse of J A^-1 J^T was used
 CAPPED = 1  # near a singularity: some effective inertia was capped
 NOT_POSITIVE = -1  # A is not positive definite (the model or the state is broken)
 
-_cache = {"cache": True, "nogil": True}
 
 
-@numba.njit(**_cache)
+@numba.njit(cache=True, nogil=True)
 def _cholesky(M, m, L):
     """Lower Cholesky factor of the leading m x m block of M into L; False if not positive."""
     for j in range(m):
@@ -47,7 +46,7 @@ def _cholesky(M, m, L):
     return True
 
 
-@numba.njit(**_cache)
+@numba.njit(cache=True, nogil=True)
 def _cholesky_solve(L, n, B, ncols, X):
     """Solve (L L^T) X = B for the first ncols columns of B (n x ncols) into X."""
     for c in range(ncols):
@@ -63,7 +62,7 @@ def _cholesky_solve(L, n, B, ncols, X):
             X[i, c] = s / L[i, i]
 
 
-@numba.njit(**_cache)
+@numba.njit(cache=True, nogil=True)
 def end_effector_dynamics(A, b_minus_g, g_hold, J, h, m, scale, max_inertia,
                           Lam, Jbar, mu, p):
     r"""EEDPs of the first ``m`` rows of ``J``: eqs. (20), (25), (26) and (45), (46).
@@ -72,11 +71,15 @@ def end_effector_dynamics(A, b_minus_g, g_hold, J, h, m, scale, max_inertia,
         A: joint-space kinetic energy matrix (n, n).
         b_minus_g: :math:`b - g` of eq. (4) (n,).
         g_hold: torque that holds the arm against gravity, :math:`-g` (n,).
-        J: basic Jacobian (6, n); h: :math:`\dot J \dot q` (6,).
+        J: basic Jacobian (6, n).
+        h: :math:`\dot J \dot q` (6,).
         m: task size (6 or 3).
         scale: (6,) coordinate scale (1 for linear rows, a length for angular ones).
         max_inertia: cap on each effective inertia in scaled coordinates [kg].
-        Lam, Jbar, mu, p: outputs (6, 6), (n, 6), (6,), (6,); only the leading m used.
+        Lam: output :math:`\Lambda` (6, 6), leading (m, m) used.
+        Jbar: output :math:`\bar J` (n, 6), leading (n, m) used.
+        mu: output :math:`\mu` (6,), leading m used.
+        p: output :math:`p` (6,), leading m used.
 
     Returns:
         REGULAR, CAPPED or NOT_POSITIVE.
@@ -105,16 +108,17 @@ def end_effector_dynamics(A, b_minus_g, g_hold, J, h, m, scale, max_inertia,
     if ok:
         # Invert through the factor: Lam~ = LS^-T LS^-1; written into Lam, then checked.
         _cholesky_solve(LS, m, np.eye(m), m, Lam)
-        # Bound the largest eigenvalue by the trace and by Gershgorin's row sums.
-        trace = 0.0
+        # Bound the largest eigenvalue by the Frobenius norm and by Gershgorin's row sums.
+        frobenius = 0.0
         rows = 0.0
         for i in range(m):
-            trace += Lam[i, i]
             row = 0.0
             for j in range(m):
+                frobenius += Lam[i, j] * Lam[i, j]
                 row += abs(Lam[i, j])
             rows = max(rows, row)
-        ok = min(trace, rows) <= max_inertia  # no eigenvalue exceeds the cap: exact inverse
+        bound = min(math.sqrt(frobenius), rows)
+        ok = bound <= max_inertia  # then no eigenvalue exceeds the cap: the inverse is exact
     if not ok:
         sigma, V = np.linalg.eigh(S)
         for i in range(m):
@@ -154,7 +158,7 @@ def end_effector_dynamics(A, b_minus_g, g_hold, J, h, m, scale, max_inertia,
     return status
 
 
-@numba.njit(**_cache)
+@numba.njit(cache=True, nogil=True)
 def _quat_from_matrix(R, out):
     """Unit quaternion (w, x, y, z), w >= 0, of a rotation matrix (Shepperd's method)."""
     t = R[0, 0] + R[1, 1] + R[2, 2]
@@ -191,7 +195,7 @@ def _quat_from_matrix(R, out):
             out[i] = -out[i]
 
 
-@numba.njit(**_cache)
+@numba.njit(cache=True, nogil=True)
 def _orientation_error(qc, sp, out):
     """Rotation vector of q_current (x) q_desired^*, shortest arc, into out[0:3]."""
     cw, cx, cy, cz = qc[0], qc[1], qc[2], qc[3]
@@ -209,21 +213,31 @@ def _orientation_error(qc, sp, out):
     out[2] = k * z
 
 
-@numba.njit(**_cache)
-def operational_law(A, b_minus_g, J, h, position, R, q, dq, sp, gains, m, posture, null_gains,
-                    capped, Lam, Jbar, mu, p, state, tau):
+@numba.njit(cache=True, nogil=True)
+def operational_law(A, b_minus_g, J, h, position, R, q, dq, sp, gains, m, posture, posture_kp,
+                    null_kv, capped, Lam, Jbar, mu, p, state, tau):
     r"""Joint torques of the decoupling law: Figure 1, eqs. (17), (16), and section 13.
 
     Args:
-        A, b_minus_g, J, h: as for :func:`end_effector_dynamics`.
-        position, R: tool position (3,) and rotation (3, 3), base frame.
-        q, dq: joint state (n,).
+        A: joint-space kinetic energy matrix (n, n).
+        b_minus_g: :math:`b - g` (n,).
+        J: basic Jacobian (6, n).
+        h: :math:`\dot J \dot q` (6,).
+        position: tool position (3,) [m], base frame.
+        R: tool rotation (3, 3), base frame.
+        q: joint angles (n,) [rad].
+        dq: joint rates (n,) [rad/s].
         sp: the set-point row (19,).
         gains: (6, 12), ``[K_p | K_v]``.
         m: task size (6 pose, 3 position only).
-        posture: null-space rest posture (n,); null_gains: ``(k_p0, k_v0)``.
+        posture: null-space rest posture (n,) [rad].
+        posture_kp: the posture's stiffness per joint (n,) [1/s^2].
+        null_kv: joint damping in the null space [1/s].
         capped: whether the EEDPs were capped (the projector is then not zero).
-        Lam, Jbar, mu, p: the EEDPs from :func:`end_effector_dynamics`.
+        Lam: :math:`\Lambda` from :func:`end_effector_dynamics`.
+        Jbar: :math:`\bar J`.
+        mu: :math:`\mu`.
+        p: :math:`p`.
         state: output (30,): ``[e(6), de(6), F_m(6), F(6), x_dot(6)]``, and scratch.
         tau: output torques (n,).
     """
@@ -271,13 +285,13 @@ def operational_law(A, b_minus_g, J, h, position, R, q, dq, sp, gains, m, postur
         tau[k] = s
     if m < 6 or capped:
         # Section 13: + (I - J^T Jbar^T) Gamma_0, Gamma_0 = A u_0 + b - g, with
-        # u_0 = -k_v0 dq (- k_p0 (q - q_0) in the redundant case): eqs. (34)-(37) at singularities.
+        # u_0 = -k_v0 dq (- K_p0 (q - q_0) in the redundant case): eqs. (34)-(37) at singularities.
         u0 = np.empty(n)
         g0 = np.empty(n)
         for k in range(n):
-            u0[k] = -null_gains[1] * dq[k]
+            u0[k] = -null_kv * dq[k]
             if m < 6:
-                u0[k] -= null_gains[0] * (q[k] - posture[k])
+                u0[k] -= posture_kp[k] * (q[k] - posture[k])
         for i in range(n):
             s = b_minus_g[i]
             for k in range(n):
@@ -295,9 +309,20 @@ def operational_law(A, b_minus_g, J, h, position, R, q, dq, sp, gains, m, postur
             tau[k] += s
 
 
-@numba.njit(**_cache)
+@numba.njit(cache=True, nogil=True)
 def joint_law(A, b_minus_g, q, dq, joints, kp, kv, tau):
-    r"""Computed torque in joint space: :math:`\Gamma = A(\ddot q_d - K_p e - K_v \dot e) + b - g`."""
+    r"""Computed torque in joint space, :math:`\Gamma = A(\ddot q_d - K_p e - K_v \dot e) + b - g`.
+
+    Args:
+        A: joint-space kinetic energy matrix (n, n).
+        b_minus_g: :math:`b - g` (n,).
+        q: joint angles (n,) [rad].
+        dq: joint rates (n,) [rad/s].
+        joints: (3, n) desired angles, rates and accelerations.
+        kp: stiffness [1/s^2].
+        kv: damping [1/s].
+        tau: output torques (n,) [N m].
+    """
     n = A.shape[0]
     u = np.empty(n)
     for k in range(n):

@@ -14,8 +14,11 @@ For a Cartesian task of ``m`` coordinates (6: pose; 3: position only),
 with the orientation error taken from Euler parameters (:mod:`cosmos.control.orientation`)
 and :math:`\Lambda, \mu, p, \bar J` from :class:`cosmos.control.eedp.ExactEEDP`.
 :math:`\Gamma_0 = A u_0 + b - g` acts only where the task does not reach, through the
-dynamically consistent projector: in the redundant case (position only) it holds a posture,
-:math:`u_0 = -k_{p0}(q - q_0) - k_{v0}\dot q`; near a singularity of a pose task it adds the
+dynamically consistent projector: in the redundant case (position only) it holds the wrist,
+:math:`u_0 = -K_{p0}(q - q_0) - k_{v0}\dot q` with :math:`K_{p0}` acting on the wrist joints
+only (a posture error on the arm joints would be traded against the wrist's, and leave the
+wrist turned; on the wrist alone, the equilibrium is the wrist back at :math:`q_0`); near a
+singularity of a pose task it adds the
 joint-space dissipation of eqs. (34)-(37), :math:`u_0 = -k_{v0} \dot q`, in the directions
 whose inertia was capped. For a non-singular pose task :math:`J^T \bar J^T = I` and the term
 vanishes, so it is not computed.
@@ -43,7 +46,8 @@ class OperationalSpaceController:
         robot: the robot; the controller keeps its own copy of the model, so its tool point
             is set with :meth:`set_tool`.
         gains: the gains of :math:`F_m` (default: :math:`K_p = 400\,s^{-2}`, critical damping).
-        null_kp: posture stiffness in the null space of a redundant task [1/s^2].
+        null_kp: posture stiffness of the wrist joints in the null space of a redundant task
+            [1/s^2].
         null_kv: joint damping in the null space and at singularities [1/s].
         max_inertia: cap on the task inertia near singularities [kg] (scaled units).
         orientation_length: length [m] that scales rotations against translations.
@@ -62,9 +66,11 @@ class OperationalSpaceController:
         self.robot = robot.copy()
         self.eedp = ExactEEDP(self.robot, _checks.positive("max_inertia", max_inertia),
                               _checks.positive("orientation_length", orientation_length))
-        self._null = np.array([_checks.positive("null_kp", null_kp, allow_zero=True),
-                               _checks.positive("null_kv", null_kv, allow_zero=True)])
         n = self.robot.nv
+        wrist = np.zeros(n)
+        wrist[3:] = 1.0  # a spherical wrist: the joints after the third
+        self._posture_kp = _checks.positive("null_kp", null_kp, allow_zero=True) * wrist
+        self._null_kv = _checks.positive("null_kv", null_kv, allow_zero=True)
         self.posture = self.robot.posture("home")
         self.tau = np.zeros(n)
         self._state = np.zeros(30)
@@ -103,6 +109,7 @@ class OperationalSpaceController:
         eedp.update(q, dq, m)
         _law.operational_law(
             eedp.A, eedp.b_minus_g, eedp.J, eedp.h, eedp.position, eedp.rotation, q, dq,
-            setpoint.cartesian, self._gain_matrix, m, self.posture, self._null, eedp.capped,
+            setpoint.cartesian, self._gain_matrix, m, self.posture, self._posture_kp,
+            self._null_kv, eedp.capped,
             eedp._Lambda, eedp._Jbar, eedp._mu, eedp._p, self._state, self.tau)
         return self.tau

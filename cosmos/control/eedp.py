@@ -33,7 +33,7 @@ each eigenvalue is capped:
 The control thus keeps working in the directions that remain, the operational forces stay
 bounded, and :math:`J^T \Lambda J \preceq A`: the difference is where the joint-space
 dissipation of eqs. (34)-(37) acts. A Cholesky inverse is tried first and kept whenever
-a bound on its largest eigenvalue (the trace, or Gershgorin's largest row sum) is
+a bound on its largest eigenvalue (its Frobenius norm, or Gershgorin's largest row sum) is
 below :math:`m_{max}` (then no eigenvalue exceeds the cap), so the
 eigen-decomposition runs only near a singularity and the result is the same function.
 """
@@ -92,8 +92,10 @@ class ExactEEDP:
         self.gravity_torque = self.data.g
         self.J = np.zeros((6, n))
         self.h = np.zeros(6)
-        self.position = np.zeros(3)
-        self.rotation = np.eye(3)
+        # Views of the tool's placement in Pinocchio's data, refreshed by updateFramePlacement.
+        placement = self.data.oMf[self.frame]
+        self.position = placement.translation
+        self.rotation = placement.rotation
         self._Lambda = np.zeros((6, 6))
         self._Jbar = np.zeros((n, 6))
         self._mu = np.zeros(6)
@@ -125,9 +127,7 @@ class ExactEEDP:
         """Run the rigid-body computations at ``(q, dq)``: A, b - g, g, J, h and the tool pose."""
         model, data, frame = self.model, self.data, self.frame
         pin.computeAllTerms(model, data, q, dq)
-        placement = pin.updateFramePlacement(model, data, frame)
-        self.position = placement.translation
-        self.rotation = placement.rotation
+        pin.updateFramePlacement(model, data, frame)  # refreshes self.position, self.rotation
         self.J = pin.getFrameJacobian(model, data, frame, _LWA)
         self.h = pin.getFrameClassicalAcceleration(model, data, frame, _LWA).vector  # eq. (22)
 

@@ -19,22 +19,43 @@ import math
 
 import numpy as np
 import numpy.typing as npt
-import pinocchio as pin
 
 from cosmos import _checks
 from cosmos.errors import ArgumentError
 
 
 def quat_from_matrix(rotation: npt.ArrayLike) -> np.ndarray:
-    """Unit quaternion ``(w, x, y, z)`` of a rotation matrix (3, 3), with ``w >= 0``."""
-    xyzw = pin.Quaternion(np.asarray(rotation, dtype=float)).coeffs()
-    wxyz = np.array([xyzw[3], xyzw[0], xyzw[1], xyzw[2]])
+    """Unit quaternion ``(w, x, y, z)`` of a rotation matrix (3, 3), with ``w >= 0``.
+
+    Shepperd's method: the largest of the four squared components is taken from the
+    diagonal, the others from the off-diagonal terms, so that no rotation loses precision.
+    """
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = np.asarray(rotation, dtype=float).tolist()
+    trace = r00 + r11 + r22
+    if trace > 0.0:
+        r = math.sqrt(1.0 + trace)
+        s = 0.5 / r
+        q = [0.5 * r, (r21 - r12) * s, (r02 - r20) * s, (r10 - r01) * s]
+    elif r00 >= r11 and r00 >= r22:
+        r = math.sqrt(1.0 + r00 - r11 - r22)
+        s = 0.5 / r
+        q = [(r21 - r12) * s, 0.5 * r, (r01 + r10) * s, (r02 + r20) * s]
+    elif r11 >= r22:
+        r = math.sqrt(1.0 + r11 - r00 - r22)
+        s = 0.5 / r
+        q = [(r02 - r20) * s, (r01 + r10) * s, 0.5 * r, (r12 + r21) * s]
+    else:
+        r = math.sqrt(1.0 + r22 - r00 - r11)
+        s = 0.5 / r
+        q = [(r10 - r01) * s, (r02 + r20) * s, (r12 + r21) * s, 0.5 * r]
+    wxyz = np.array(q)
+    wxyz /= np.linalg.norm(wxyz)
     return wxyz if wxyz[0] >= 0.0 else -wxyz
 
 
 def matrix_from_quat(quat: npt.ArrayLike) -> np.ndarray:
     """Rotation matrix (3, 3) of a unit quaternion ``(w, x, y, z)``."""
-    w, x, y, z = (float(c) for c in quat)
+    w, x, y, z = np.asarray(quat, dtype=float).tolist()
     return np.array([
         [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
         [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
@@ -43,7 +64,7 @@ def matrix_from_quat(quat: npt.ArrayLike) -> np.ndarray:
 
 
 def normalize_quat(quat: npt.ArrayLike, name: str = "quaternion") -> np.ndarray:
-    """Return ``quat`` (4,) scaled to unit length; a zero quaternion is an :class:`ArgumentError`."""
+    """Return ``quat`` (4,) scaled to unit length; a zero quaternion is an ArgumentError."""
     q = _checks.vector(name, quat, 4)
     norm = float(np.linalg.norm(q))
     if norm < 1e-9:
@@ -107,9 +128,22 @@ def orientation_error(q_current: np.ndarray, q_desired: np.ndarray) -> np.ndarra
 
 def quat_from_rpy(roll: float, pitch: float, yaw: float) -> np.ndarray:
     """Quaternion of ``R = Rz(yaw) Ry(pitch) Rx(roll)`` (fixed base axes x, y, z; URDF) [rad]."""
-    return quat_from_matrix(pin.rpy.rpyToMatrix(float(roll), float(pitch), float(yaw)))
+    half = [0.5 * float(a) for a in (roll, pitch, yaw)]
+    cr, cp, cy = (math.cos(h) for h in half)
+    sr, sp, sy = (math.sin(h) for h in half)
+    q = np.array([cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+                  cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy])
+    return q if q[0] >= 0.0 else -q
 
 
 def rpy_from_quat(q: npt.ArrayLike) -> np.ndarray:
-    """``(roll, pitch, yaw)`` [rad] of a quaternion, inverse of :func:`quat_from_rpy`."""
-    return np.asarray(pin.rpy.matrixToRpy(matrix_from_quat(q)))
+    """``(roll, pitch, yaw)`` [rad] of a quaternion, inverse of :func:`quat_from_rpy`.
+
+    Pitch is in [-pi/2, pi/2]; at pitch = +-pi/2 (where roll and yaw turn about one axis)
+    the roll is reported as 0 and the yaw carries the whole turn.
+    """
+    R = matrix_from_quat(q)
+    pitch = math.atan2(-R[2, 0], math.hypot(R[0, 0], R[1, 0]))
+    if math.hypot(R[0, 0], R[1, 0]) < 1e-9:
+        return np.array([0.0, pitch, math.atan2(-R[0, 1], R[1, 1])])
+    return np.array([math.atan2(R[2, 1], R[2, 2]), pitch, math.atan2(R[1, 0], R[0, 0])])

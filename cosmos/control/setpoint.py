@@ -57,7 +57,7 @@ class SetPoint:
         self.joints = np.zeros((3, nv))
 
     def hold(self, position: npt.ArrayLike, orientation: npt.ArrayLike) -> None:
-        """Set a motionless Cartesian set-point at ``position`` (3,) [m], ``orientation`` (w,x,y,z)."""
+        """Hold still at ``position`` (3,) [m] with ``orientation`` (w, x, y, z)."""
         self.cartesian[:] = 0.0
         self.position[:] = _checks.vector("position", position, 3)
         self.orientation[:] = _checks.vector("orientation", orientation, 4)

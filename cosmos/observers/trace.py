@@ -6,14 +6,16 @@ fx, fy, fz, clearance``. Each row is the state, set-point and command at the sam
 [rad] and rates [rad/s], the commanded torques after saturation [N m], the external force of
 a PUSH [N] and the smallest clearance to an obstacle [m], empty when there is none.
 
-Rows are kept in a preallocated block filled by a compiled kernel and written out whenever
-the block is full and when the trace is closed, so a run that fails still leaves every row up
-to its failure on disk.
+Rows are kept in a preallocated block filled by a compiled kernel. A full block is formatted
+and written by a writer thread (the formatting kernel releases the GIL, so it runs on another
+core while the servo goes on), and closing the trace writes what is left and waits for the
+writer, so a run that fails still leaves every row up to its failure on disk.
 """
 
 from __future__ import annotations
 
 import math
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from typing import IO, TYPE_CHECKING
 
@@ -53,6 +55,56 @@ def _record(row, t, line, position, setpoint, rotation, q, dq, tau, limit, force
     row[15 + 3 * n] = clearance
 
 
+@numba.njit(cache=True, nogil=True)
+def _write_number(value, decimals, out, at):
+    """Write ``value`` in fixed point, ``decimals`` digits, at ``out[at:]``; NaN writes nothing."""
+    if value != value:
+        return at
+    if not math.isfinite(value) or abs(value) >= 1e12:
+        if value < 0:
+            out[at] = 45  # '-'
+            at += 1
+        out[at] = 105  # 'inf'
+        out[at + 1] = 110
+        out[at + 2] = 102
+        return at + 3
+    scaled = int(round(abs(value) * 10**decimals))
+    if value < 0 and scaled != 0:
+        out[at] = 45  # '-'
+        at += 1
+    digits = 1  # how many digits the scaled integer has, at least decimals + 1
+    probe = scaled // 10
+    while probe:
+        digits += 1
+        probe //= 10
+    digits = max(digits, decimals + 1)
+    end = at + digits + (1 if decimals else 0)
+    position = end - 1
+    for k in range(digits):  # from the last digit back, with the point in its place
+        if decimals and k == decimals:
+            out[position] = 46  # '.'
+            position -= 1
+        out[position] = 48 + scaled % 10
+        scaled //= 10
+        position -= 1
+    return end
+
+
+@numba.njit(cache=True, nogil=True)
+def _format_rows(rows, decimals, out):
+    """CSV text of ``rows`` (fixed point, ``decimals`` per column) into ``out``; its length."""
+    at = 0
+    for i in range(rows.shape[0]):
+        for j in range(rows.shape[1]):
+            if j:
+                out[at] = 44  # ','
+                at += 1
+            at = _write_number(rows[i, j], decimals[j], out, at)
+        out[at] = 10  # newline
+        at += 1
+    return at
+
+
 class Trace:
     """Writes a CSV trace of a run, one row per tick; use as a context manager or close() it.
 
@@ -68,15 +120,19 @@ class Trace:
         self.path = Path(path)
         self.names = columns(n)
         self._limit = np.asarray(torque_limit, dtype=float)
-        self._rows = np.zeros((block, len(self.names)))
+        self._blocks = [np.zeros((block, len(self.names))) for _ in range(2)]
+        self._rows = self._blocks[0]
         self._count = 0
         self.rows_written = 0
-        self._file: IO[str] | None = self.path.open("w", encoding="ascii", newline="\n")
-        self._file.write(",".join(self.names) + "\n")
-        # t, line, 3 + 3 positions, 4 quaternion, q, dq, tau, force: fixed-point formats.
-        formats = ["%.6f", "%d"] + ["%.6f"] * 10 + ["%.6f"] * n + ["%.5f"] * n
-        formats += ["%.4f"] * n + ["%.3f"] * 3
-        self._format = ",".join(formats)
+        self._file: IO[bytes] | None = self.path.open("wb")
+        self._file.write((",".join(self.names) + "\n").encode("ascii"))
+        # Decimals per column: t and positions to the micrometre, the line as an integer,
+        # rates to 1e-5, torques to 1e-4 N m, forces to 1e-3 N, the clearance to 1e-6 m.
+        self._decimals = np.array([6, 0] + [6] * 10 + [6] * n + [5] * n + [4] * n + [3] * 3 + [6],
+                                  dtype=np.int64)
+        self._text = np.zeros(block * len(self.names) * 24, dtype=np.uint8)
+        self._writer = ThreadPoolExecutor(max_workers=1, thread_name_prefix="trace")
+        self._pending: Future[None] | None = None
 
     def on_tick(self, loop: ServoLoop) -> None:
         """Record the tick's state, set-point and command."""
@@ -90,25 +146,36 @@ class Trace:
             self.flush()
 
     def flush(self) -> None:
-        """Write the rows recorded so far to the file."""
+        """Hand the rows recorded so far to the writer, and record into the other block."""
         if self._file is None or self._count == 0:
             return
-        fmt = self._format
-        lines = []
-        for values in self._rows[:self._count].tolist():
-            clearance = values.pop()
-            tail = "" if math.isnan(clearance) else f"{clearance:.6f}"
-            lines.append(f"{fmt % tuple(values)},{tail}\n")
-        self._file.write("".join(lines))
-        self.rows_written += self._count
+        self._wait()  # the other block's text must be written before it is reused
+        rows, count = self._rows, self._count
+        self._pending = self._writer.submit(self._write, rows, count)
+        self._rows = self._blocks[1] if rows is self._blocks[0] else self._blocks[0]
         self._count = 0
 
+    def _write(self, rows: np.ndarray, count: int) -> None:
+        size = _format_rows(rows[:count], self._decimals, self._text)
+        assert self._file is not None
+        self._file.write(self._text[:size].tobytes())
+        self.rows_written += count
+
+    def _wait(self) -> None:
+        if self._pending is not None:
+            self._pending.result()  # re-raises a failed write (a full disk, say)
+            self._pending = None
+
     def close(self) -> None:
-        """Write what is left and close the file."""
+        """Write what is left, wait for the writer and close the file."""
         if self._file is not None:
-            self.flush()
-            self._file.close()
-            self._file = None
+            try:
+                self.flush()
+                self._wait()
+            finally:
+                self._writer.shutdown(wait=True)
+                self._file.close()
+                self._file = None
 
     def __enter__(self) -> Trace:
         return self

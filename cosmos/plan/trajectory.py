@@ -25,10 +25,11 @@ from cosmos import _checks
 from cosmos.control import orientation as ori
 from cosmos.control import setpoint as sp
 from cosmos.control.setpoint import CARTESIAN_SIZE
+from cosmos.errors import ArgumentError
 
 
 def quintic(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    r"""The quintic profile :math:`s(\tau)` and its derivatives in :math:`\tau`, for tau in [0, 1]."""
+    r"""The quintic profile :math:`s(\tau)` and its derivatives in :math:`\tau` on [0, 1]."""
     tau = np.clip(tau, 0.0, 1.0)
     s = tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)
     ds = 30.0 * tau**2 * (1.0 - tau) ** 2
@@ -117,3 +118,52 @@ class JointMove:
         out[:, 1] = (ds / T)[:, None] * delta
         out[:, 2] = (dds / T**2)[:, None] * delta
         return out
+
+
+class ViaPath:
+    r"""A move through intermediate points without stopping (MOVE TO ... VIA ...).
+
+    The path is the natural cubic spline through the start, the via points and the goal,
+    parameterised by the cumulative chord length :math:`u \in [0, U]`; it is traversed with
+    :math:`u = U s(t/T)` (the quintic profile), so it starts and ends at rest and passes
+    through every via point with a continuous velocity and acceleration. The orientation
+    turns from ``q0`` to ``q1`` on the shortest arc with the same profile.
+
+    Args:
+        points: (k, 3) positions [m]: start, via points..., goal. Consecutive points must
+            differ.
+        q0, q1: start and goal orientations (w, x, y, z).
+        duration: time of the move [s].
+    """
+
+    def __init__(self, points: npt.ArrayLike, q0: npt.ArrayLike, q1: npt.ArrayLike,
+                 duration: float) -> None:
+        from scipy.interpolate import CubicSpline
+
+        self.points = np.array(points, dtype=float)
+        chords = np.linalg.norm(np.diff(self.points, axis=0), axis=1)
+        if self.points.ndim != 2 or self.points.shape[1] != 3 or len(self.points) < 2:
+            raise ArgumentError("points", "at least two positions (k, 3)", f"{self.points.shape}")
+        if np.any(chords < 1e-9):
+            raise ArgumentError("points", "consecutive points that differ", "a repeated point")
+        self.knots = np.concatenate([[0.0], np.cumsum(chords)])
+        self.spline = CubicSpline(self.knots, self.points, bc_type="natural")
+        self.orientation = CartesianLine(self.points[0], q0, self.points[-1], q1, duration)
+        self.duration = self.orientation.duration
+        u = np.linspace(0.0, self.knots[-1], 400)
+        speeds = np.linalg.norm(self.spline(u, 1), axis=1)
+        self.length = float(np.sum(0.5 * (speeds[1:] + speeds[:-1]) * np.diff(u)))
+
+    def samples(self, rate: float) -> np.ndarray:
+        """Set-point rows (N, 19) at ``rate`` [Hz] from t = 0 to t = duration inclusive."""
+        n = int(round(self.duration * rate)) + 1
+        t = np.arange(n) / rate
+        rows = self.orientation.at(t)
+        T, U = self.duration, self.knots[-1]
+        s, ds, dds = quintic(t / T)
+        u, du, ddu = U * s, U * ds / T, U * dds / T**2
+        rows[:, sp.POSITION] = self.spline(u)
+        tangent = self.spline(u, 1)
+        rows[:, sp.VELOCITY] = tangent * du[:, None]
+        rows[:, sp.ACCELERATION] = self.spline(u, 2) * (du**2)[:, None] + tangent * ddu[:, None]
+        return rows

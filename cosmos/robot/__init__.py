@@ -1,5 +1,20 @@
-"""Robot models: the arm's kinematics, inertias and limits, as data."""
+"""Robot models: the arm's kinematics, inertias and limits as data, and its Pinocchio model.
 
-from cosmos.robot.model import Robot, load_robot, puma560
+``Robot`` and ``puma560`` load Pinocchio on first use, so that the compiler, which needs only
+the parameter table (``ArmSpec``), starts without it.
+"""
 
-__all__ = ["Robot", "load_robot", "puma560"]
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+from cosmos.robot.spec import ArmSpec, load_spec, puma560_spec
+
+__all__ = ["ArmSpec", "Robot", "build_model", "load_spec", "puma560", "puma560_spec"]
+
+
+def __getattr__(name: str) -> Any:
+    if name in ("Robot", "build_model", "puma560"):
+        return getattr(importlib.import_module("cosmos.robot.model"), name)
+    raise AttributeError(f"module 'cosmos.robot' has no attribute {name!r}")

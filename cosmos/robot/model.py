@@ -1,8 +1,6 @@
-"""A manipulator built from a parameter table: its Pinocchio model and its published limits.
+"""A manipulator's Pinocchio model, built from its parameter table (:mod:`cosmos.robot.spec`).
 
-The table (a TOML file beside this module) holds standard Denavit-Hartenberg parameters,
-link inertias, actuator data and named postures. :func:`load_robot` turns it into a
-:class:`Robot` whose ``model`` is a ``pinocchio.Model`` with
+:func:`build_model` turns an :class:`ArmSpec` into a ``pinocchio.Model`` with
 
 - one revolute joint per DH row, joint *i* placed in DH frame *i-1* and rotating about its z;
 - a JOINT frame ``joint<i>`` per joint, and link *i*'s inertia expressed in DH frame *i*
@@ -14,50 +12,72 @@ link inertias, actuator data and named postures. :func:`load_robot` turns it int
 
 from __future__ import annotations
 
-import tomllib
-from dataclasses import dataclass, field
-from importlib import resources
-
 import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
 from cosmos import _checks
-from cosmos.errors import ArgumentError
+from cosmos.robot.spec import ArmSpec, puma560_spec
 
 
 def _dh_transform(d: float, a: float, alpha: float) -> pin.SE3:
     r"""The constant part of a standard DH link transform, :math:`T_z(d) T_x(a) R_x(\alpha)`."""
-    rotation = pin.utils.rotate("x", alpha)
-    return pin.SE3(rotation, np.array([a, 0.0, 0.0]) + np.array([0.0, 0.0, d]))
+    return pin.SE3(pin.utils.rotate("x", alpha), np.array([a, 0.0, d]))
 
 
-@dataclass
+def build_model(spec: ArmSpec) -> pin.Model:
+    """The Pinocchio model of ``spec`` (see the module's description)."""
+    model = pin.Model()
+    model.name = spec.name
+    model.gravity = pin.Motion(spec.gravity, np.zeros(3))
+    parent, parent_frame = 0, 0
+    placement = pin.SE3.Identity()  # joint 1 sits in the base frame (DH frame 0)
+    for i, (d, a, alpha) in enumerate(spec.dh):
+        joint = model.addJoint(
+            parent, pin.JointModelRZ(), placement, f"joint{i + 1}",
+            spec.torque_limit[i:i + 1], np.array([np.inf]), spec.lower[i:i + 1],
+            spec.upper[i:i + 1])
+        joint_frame = model.addJointFrame(joint, parent_frame)
+        link = _dh_transform(d, a, alpha)  # joint frame -> DH frame i
+        inertia = pin.Inertia(float(spec.mass[i]), spec.com[i], np.diag(spec.inertia[i]))
+        model.appendBodyToJoint(joint, link.act(inertia), pin.SE3.Identity())
+        parent_frame = model.addBodyFrame(f"link{i + 1}", joint, link, joint_frame)
+        parent, placement = joint, link
+    model.armature = spec.armature
+    flange = model.addFrame(
+        pin.Frame("flange", parent, parent_frame, placement, pin.FrameType.OP_FRAME))
+    model.addFrame(pin.Frame("tool", parent, flange, placement, pin.FrameType.OP_FRAME))
+    return model
+
+
 class Robot:
-    """A serial manipulator: a Pinocchio model plus the data the model does not hold.
+    """A serial manipulator: its description (:class:`ArmSpec`) and its Pinocchio model.
+
+    Args:
+        spec: the arm's parameter table.
+        tool_offset: tool point in the flange frame (3,) [m].
+        model: an existing model of ``spec`` to use (default: build one).
 
     Attributes:
-        name: the robot's name.
+        spec: the parameter table; ``lower``, ``upper``, ``torque_limit``,
+            ``viscous_friction``, ``coulomb_friction``, ``postures`` and ``dh`` are its.
         model: the ``pinocchio.Model`` (joint limits, effort limits and armature set).
-        lower: lower joint limits, (n,) [rad].
-        upper: upper joint limits, (n,) [rad].
-        torque_limit: actuator torque limits at the joints, (n,) [N m].
-        viscous_friction: viscous friction reflected to the joints, ``B G^2``, (n,) [N m s/rad].
-        coulomb_friction: Coulomb friction reflected to the joints, ``Tc |G|``, (n, 2)
-            [N m], columns for the positive and the negative direction of motion.
-        postures: named joint configurations, each (n,) [rad].
-        dh: the DH rows ``(d [m], a [m], alpha [rad])`` the model was built from.
     """
 
-    name: str
-    model: pin.Model
-    lower: np.ndarray
-    upper: np.ndarray
-    torque_limit: np.ndarray
-    viscous_friction: np.ndarray
-    coulomb_friction: np.ndarray
-    postures: dict[str, np.ndarray]
-    dh: list[tuple[float, float, float]] = field(default_factory=list)
+    def __init__(self, spec: ArmSpec, tool_offset: npt.ArrayLike = (0.0, 0.0, 0.0),
+                 model: pin.Model | None = None) -> None:
+        self.spec = spec
+        self.model = model if model is not None else build_model(spec)
+        self.name = spec.name
+        self.lower, self.upper = spec.lower, spec.upper
+        self.torque_limit = spec.torque_limit
+        self.viscous_friction = spec.viscous_friction
+        self.coulomb_friction = spec.coulomb_friction
+        self.postures = spec.postures
+        self.dh = spec.dh
+        self.posture = spec.posture
+        self.check_configuration = spec.check_configuration
+        self.set_tool(tool_offset)
 
     @property
     def nv(self) -> int:
@@ -76,7 +96,7 @@ class Robot:
 
     @property
     def tool_offset(self) -> np.ndarray:
-        """Position of the tool point in the flange frame, (3,) [m]."""
+        """Position of the tool point in the flange frame (3,) [m]."""
         return np.array(self.model.frames[self.tool_frame].placement.translation)
 
     def set_tool(self, offset_flange: npt.ArrayLike) -> None:
@@ -87,87 +107,9 @@ class Robot:
         frame.placement = flange * pin.SE3(np.eye(3), offset)
         self.model.frames[self.tool_frame] = frame
 
-    def posture(self, name: str) -> np.ndarray:
-        """A named posture, (n,) [rad]; the error lists the names that exist."""
-        try:
-            return self.postures[name].copy()
-        except KeyError:
-            known = ", ".join(sorted(self.postures))
-            raise ArgumentError("posture", f"one of {known}", repr(name)) from None
-
-    def check_configuration(self, q: npt.ArrayLike, name: str = "q") -> np.ndarray:
-        """Return ``q`` as a vector of joint angles [rad], checked for shape, NaN and limits."""
-        q_checked = _checks.vector(name, q, self.nv)
-        return _checks.within(name, q_checked, self.lower, self.upper)
-
     def copy(self) -> Robot:
-        """An independent copy: its own ``pinocchio.Model`` (so its tool can differ)."""
-        return Robot(
-            name=self.name,
-            model=pin.Model(self.model),
-            lower=self.lower.copy(),
-            upper=self.upper.copy(),
-            torque_limit=self.torque_limit.copy(),
-            viscous_friction=self.viscous_friction.copy(),
-            coulomb_friction=self.coulomb_friction.copy(),
-            postures={k: v.copy() for k, v in self.postures.items()},
-            dh=list(self.dh),
-        )
-
-
-def load_robot(table: dict, tool_offset: npt.ArrayLike = (0.0, 0.0, 0.0)) -> Robot:
-    """Build a :class:`Robot` from a parameter table (the structure of ``puma560.toml``).
-
-    Args:
-        table: the parsed table: ``name``, ``gravity``, ``joint`` rows and ``postures``.
-        tool_offset: tool point in the flange frame, (3,) [m].
-    """
-    model = pin.Model()
-    model.name = table["name"]
-    model.gravity = pin.Motion(np.array(table["gravity"], dtype=float), np.zeros(3))
-    rows = table["joint"]
-    parent, parent_frame = 0, 0
-    placement = pin.SE3.Identity()  # joint 1 sits in the base frame (DH frame 0)
-    armature, lower, upper, torque, viscous, coulomb, dh = [], [], [], [], [], [], []
-    for i, row in enumerate(rows, start=1):
-        lo, hi = np.radians(row["limits_deg"])
-        joint = model.addJoint(
-            parent, pin.JointModelRZ(), placement, f"joint{i}",
-            np.array([row["torque_limit"]]), np.array([np.inf]), np.array([lo]), np.array([hi]),
-        )
-        joint_frame = model.addJointFrame(joint, parent_frame)
-        alpha = float(np.radians(row["alpha_deg"]))
-        link = _dh_transform(row["d"], row["a"], alpha)  # joint frame -> DH frame i
-        inertia_dh = pin.Inertia(row["mass"], np.array(row["com"], dtype=float),
-                                 np.diag(np.array(row["inertia"], dtype=float)))
-        model.appendBodyToJoint(joint, link.act(inertia_dh), pin.SE3.Identity())
-        parent_frame = model.addBodyFrame(f"link{i}", joint, link, joint_frame)
-        gear = float(row["G"])
-        armature.append(row["Jm"] * gear**2)
-        viscous.append(row["B"] * gear**2)
-        coulomb.append([c * abs(gear) for c in row["Tc"]])
-        lower.append(lo)
-        upper.append(hi)
-        torque.append(row["torque_limit"])
-        dh.append((float(row["d"]), float(row["a"]), alpha))
-        parent, placement = joint, link
-    model.armature = np.array(armature)
-    flange = model.addFrame(
-        pin.Frame("flange", parent, parent_frame, placement, pin.FrameType.OP_FRAME))
-    model.addFrame(pin.Frame("tool", parent, flange, placement, pin.FrameType.OP_FRAME))
-    robot = Robot(
-        name=table["name"],
-        model=model,
-        lower=np.array(lower),
-        upper=np.array(upper),
-        torque_limit=np.array(torque, dtype=float),
-        viscous_friction=np.array(viscous),
-        coulomb_friction=np.array(coulomb),
-        postures={k: np.radians(np.array(v, dtype=float)) for k, v in table["postures"].items()},
-        dh=dh,
-    )
-    robot.set_tool(tool_offset)
-    return robot
+        """An independent copy with its own ``pinocchio.Model`` (so its tool can differ)."""
+        return Robot(self.spec, self.tool_offset, pin.Model(self.model))
 
 
 def puma560(tool: npt.ArrayLike = (0.0, 0.0, 0.0)) -> Robot:
@@ -176,5 +118,4 @@ def puma560(tool: npt.ArrayLike = (0.0, 0.0, 0.0)) -> Robot:
     Args:
         tool: tool point offset from the flange, in the flange frame, (3,) [m].
     """
-    text = resources.files("cosmos.robot").joinpath("puma560.toml").read_text(encoding="utf-8")
-    return load_robot(tomllib.loads(text), tool)
+    return Robot(puma560_spec(), tool)

@@ -6,12 +6,10 @@ import math
 
 import numba
 
-_cache = {"cache": True, "nogil": True}
 
-
-@numba.njit(**_cache)
+@numba.njit(cache=True, nogil=True)
 def saturate(tau, limit, out):
-    """Clip each ``tau[i]`` to ``[-limit[i], limit[i]]`` into ``out``; False if one is not finite."""
+    """Clip each ``tau[i]`` to ``[-limit[i], limit[i]]`` into ``out``; False if one is NaN/inf."""
     for i in range(tau.size):
         if not math.isfinite(tau[i]):
             return False
@@ -19,7 +17,7 @@ def saturate(tau, limit, out):
     return True
 
 
-@numba.njit(**_cache)
+@numba.njit(cache=True, nogil=True)
 def friction(dq, viscous, coulomb, velocity_scale, tau_in, out):
     """``out = tau_in - B dq - Tc(dq) tanh(dq / v_s)``: viscous and smoothed Coulomb friction.
 
@@ -31,7 +29,7 @@ def friction(dq, viscous, coulomb, velocity_scale, tau_in, out):
         out[i] = tau_in[i] - viscous[i] * dq[i] - level * smooth
 
 
-@numba.njit(**_cache)
+@numba.njit(cache=True, nogil=True)
 def integrate(q, dq, ddq, dt, lower, upper, max_rate):
     """One semi-implicit Euler step with hard stops at the joint limits.
 

@@ -22,8 +22,8 @@ import pinocchio as pin
 
 from cosmos import _checks
 from cosmos.errors import ArgumentError, SimulationError
-from cosmos.sim import _integrate
 from cosmos.robot import Robot
+from cosmos.sim import _integrate
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
@@ -88,6 +88,7 @@ class Simulator:
         self.dq[:] = 0.0 if dq is None else _checks.vector("dq", dq, self.robot.nv)
         self.tau[:] = 0.0
         self.force[:] = 0.0
+        self._pushing = False
         self.t = float(t)
 
     def set_tool(self, offset_flange: npt.ArrayLike) -> None:
@@ -97,6 +98,7 @@ class Simulator:
     def apply_force(self, force_world: npt.ArrayLike) -> None:
         """Push the tool point with ``force_world`` (3,) [N], base frame, until changed."""
         self.force[:] = _checks.vector("force", force_world, 3)
+        self._pushing = bool(self.force.any())
 
     def step(self, tau: np.ndarray) -> None:
         """Apply ``tau`` (n,) [N m] for one servo period, saturated at the torque limits.
@@ -112,7 +114,7 @@ class Simulator:
             raise SimulationError(f"the torque command is not finite at t = {self.t:.4f} s: "
                                   f"{np.asarray(tau).tolist()} N m")
         model, data, q, dq, dt = self.model, self.data, self.q, self.dq, self.dt
-        pushing = self.force.any()
+        pushing = self._pushing
         applied = self.tau
         for _ in range(self.substeps):
             if pushing or self.friction:

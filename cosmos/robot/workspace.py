@@ -1,0 +1,83 @@
+r"""Where the arm can reach: a closed-form test on the wrist centre of a PUMA-type arm.
+
+For an arm whose last three axes meet at a point (a spherical wrist at the flange origin,
+as in the PUMA 560's DH table, where :math:`a_4 = a_5 = a_6 = d_5 = d_6 = 0`), the tool
+point :math:`p` with orientation :math:`R` and tool offset :math:`t` puts the wrist centre at
+:math:`c = p - R\,t`. The shoulder offset :math:`d_3` keeps :math:`c` at least :math:`d_3`
+from the axis of joint 1; in the arm's plane the wrist centre is then at
+
+.. math:: r = \sqrt{c_x^2 + c_y^2 - d_3^2}, \quad h = c_z - d_1, \quad D = \sqrt{r^2 + h^2}
+
+from the shoulder, and the upper arm :math:`a_2` and the forearm
+:math:`L_3 = \sqrt{a_3^2 + d_4^2}` reach it if :math:`|a_2 - L_3| \le D \le a_2 + L_3`.
+
+This is a necessary condition (the joint ranges can still forbid a pose); it is the
+compiler's static reach check, and the run time catches the rest.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from cosmos.robot.spec import ArmSpec
+
+
+@dataclass(frozen=True)
+class Workspace:
+    """The reachable region of a PUMA-type arm's wrist centre, from its DH parameters.
+
+    Attributes:
+        shoulder_height: :math:`d_1` [m].
+        shoulder_offset: :math:`d_3` [m], lateral offset of the forearm's plane.
+        upper_arm: :math:`a_2` [m].
+        forearm: :math:`L_3` [m].
+    """
+
+    shoulder_height: float
+    shoulder_offset: float
+    upper_arm: float
+    forearm: float
+
+    @classmethod
+    def of(cls, robot: ArmSpec) -> Workspace:
+        """The workspace of ``robot`` (its DH rows, PUMA structure)."""
+        (d1, _, _), (_, a2, _), (d3, a3, _), (d4, _, _) = robot.dh[:4]
+        return cls(d1, d3, a2, math.hypot(a3, d4))
+
+    @property
+    def reach(self) -> float:
+        """Largest distance from the shoulder to the wrist centre [m] (elbow straight)."""
+        return self.upper_arm + self.forearm
+
+    def wrist_problem(self, centre: np.ndarray, slack: float = 0.0) -> str | None:
+        """Why the wrist centre cannot be at ``centre`` (3,) [m], or None if it can.
+
+        Args:
+            centre: wrist centre position, base frame.
+            slack: how far [m] the wrist centre may move to make the position reachable
+                (the tool length, when the orientation is free).
+        """
+        x, y, z = (float(c) for c in centre)
+        lateral = math.hypot(x, y)
+        if lateral + slack < self.shoulder_offset - 1e-9:
+            return (f"it is {lateral:.3f} m from the axis of joint 1, inside the arm's "
+                    f"shoulder offset of {self.shoulder_offset:.3f} m")
+        r = math.sqrt(max(lateral**2 - self.shoulder_offset**2, 0.0))
+        distance = math.hypot(r, z - self.shoulder_height)
+        if distance - slack > self.reach + 1e-9:
+            return (f"its wrist centre would be {distance:.3f} m from the shoulder, beyond "
+                    f"the arm's reach of {self.reach:.3f} m")
+        inner = abs(self.upper_arm - self.forearm)
+        if distance + slack < inner - 1e-9:
+            return f"it is {distance:.4f} m from the shoulder, closer than the arm can fold"
+        return None
+
+    def pose_problem(self, position: np.ndarray, rotation: np.ndarray | None,
+                     tool_offset: np.ndarray) -> str | None:
+        """Why the tool point cannot be at ``position`` with ``rotation`` (None: any), or None."""
+        if rotation is None:
+            return self.wrist_problem(position, slack=float(np.linalg.norm(tool_offset)))
+        return self.wrist_problem(position - rotation @ tool_offset)
