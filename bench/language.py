@@ -1,0 +1,110 @@
+"""Language benchmark: parse and compile speed, `cosmos check` latency, `cosmos run` speed.
+
+Prints
+  (a) parse + compile throughput [program lines / s] on a generated 10 000-line program,
+  (b) the wall time of `cosmos check` on a small program, a new process each time (Python
+      start-up and imports included),
+  (c) the real-time factor of a headless `cosmos run` of a program with 20 s of motion at
+      1000 Hz, trace on: simulated seconds over the wall time of the run (from the program
+      compiled to the trace closed), and over the whole process.
+
+    python bench/language.py [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from cosmos.lang.compiler import compile_program
+from cosmos.lang.parser import parse_all
+
+HERE = Path(__file__).resolve().parent
+SMALL = HERE.parent / "programs" / "tour.cos"
+TWENTY = HERE / "programs" / "twenty_seconds.cos"
+
+BLOCK = """\
+POINT a{i} = (0.55, {y:.3f}, 0.45)
+FRAME f{i} = a{i} + (0, 0, -0.05) RPY (180, 0, 180)
+LET d{i} = 0.5 * 2 S
+MOVE TO a{i} IN d{i}
+MOVE BY (0, 10, 0) MM SPEED 0.1
+WAIT 0.1 S
+REPEAT 2
+    MOVE BY (0, 0, -20) MM IN 0.2 S   # down
+    MOVE BY (0, 0, 20) MM IN 0.2 S    # and up
+END
+PRINT "at", a{i}
+"""
+
+
+def generated_program(lines: int) -> str:
+    """A valid program of about ``lines`` lines of typical statements."""
+    parts = ["MOVE JOINTS (0, 45, -180, 0, -45, 0) IN 2 S"]
+    i = 0
+    while sum(p.count("\n") + 1 for p in parts) < lines:
+        parts.append(BLOCK.format(i=i, y=-0.2 + 0.4 * ((i * 37) % 100) / 100).rstrip("\n"))
+        i += 1
+    return "\n".join(parts) + "\n"
+
+
+def parse_and_compile(source: str) -> None:
+    program, errors = parse_all(source, "bench.cos")
+    assert not errors and program is not None, errors[:3]
+    compile_program(program)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="fewer repeats (a smoke run)")
+    args = parser.parse_args(argv)
+    repeats = 3 if args.quick else 7
+
+    source = generated_program(10_000)
+    lines = source.count("\n")
+    parse_and_compile(source)  # warm up
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        parse_and_compile(source)
+        times.append(time.perf_counter() - start)
+    best = statistics.median(times)
+    print(f"  (a) parse + compile: {lines} lines in {best * 1e3:.0f} ms: "
+          f"{lines / best:,.0f} lines/s (median of {repeats})")
+
+    command = [sys.executable, "-m", "cosmos"]
+    walls = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        subprocess.run([*command, "check", str(SMALL)], check=True, capture_output=True)
+        walls.append(time.perf_counter() - start)
+    print(f"  (b) cosmos check {SMALL.name}: {statistics.median(walls):.3f} s wall "
+          f"(median of {repeats}, process start and imports included)")
+
+    with tempfile.TemporaryDirectory() as tmp:
+        trace = Path(tmp) / "trace.csv"
+        factors, whole = [], []
+        for _ in range(max(2, repeats // 2)):
+            start = time.perf_counter()
+            result = subprocess.run([*command, "run", str(TWENTY), "--trace", str(trace),
+                                     "--stats"], check=True, capture_output=True, text=True)
+            wall = time.perf_counter() - start
+            found = re.search(r"([0-9.]+) s simulated in ([0-9.]+) s", result.stderr)
+            assert found, result.stderr
+            simulated, run_wall = float(found[1]), float(found[2])
+            factors.append(simulated / run_wall)
+            whole.append(simulated / wall)
+        print(f"  (c) cosmos run {TWENTY.name} ({simulated:.1f} s of motion, trace on, "
+              f"1000 Hz): {statistics.median(factors):.1f}x real time in the run, "
+              f"{statistics.median(whole):.1f}x over the whole process")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,237 @@
+"""The ``cosmos`` command: run and check programs.
+
+Exit status (the language contract): 0 the program ran to its end; 1 a statement failed at
+run time; 2 the program has a syntax or compile error (nothing moved), or the command line
+was wrong. Errors go to standard error as ``file:line:col: error: message`` with the source
+line and a caret, never as a Python traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TextIO
+
+from cosmos import __version__
+from cosmos.errors import (
+    CompileError,
+    CosmosError,
+    CosmosSyntaxError,
+    ExecutionError,
+    ProgramErrors,
+    SourceError,
+    SourceLocation,
+)
+
+OK, FAILED, BAD_PROGRAM = 0, 1, 2
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse, with its errors in the ``cosmos: error:`` form and exit status 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.print_usage(sys.stderr)
+        self.exit(BAD_PROGRAM, f"cosmos: error: {message}\n")
+
+
+def _rate(text: str) -> float:
+    try:
+        rate = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a rate in Hz, got '{text}'") from None
+    if not 1.0 <= rate <= 100_000.0:
+        raise argparse.ArgumentTypeError(f"the servo rate must be 1 to 100000 Hz, got {text}")
+    return rate
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command line's grammar."""
+    parser = _Parser(prog="cosmos", description="COSMOS: a task language for manipulators, "
+                     "controlled in operational space.")
+    parser.add_argument("--version", action="version", version=f"cosmos {__version__}")
+    commands = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+
+    run = commands.add_parser("run", help="run a program on the simulated PUMA 560")
+    run.add_argument("program", help="the program file, or - for standard input")
+    run.add_argument("--trace", metavar="OUT.csv", help="write one CSV row per servo tick")
+    run.add_argument("--servo-rate", metavar="HZ", type=_rate, default=1000.0,
+                     help="servo rate [Hz] (default 1000; the paper ran at 50)")
+    run.add_argument("--realtime", action="store_true",
+                     help="pace the simulation to the wall clock")
+    run.add_argument("--stats", action="store_true",
+                     help="at the end, print the simulated time, the wall time and their ratio")
+    run.add_argument("--view", action="store_true", help="show the arm in a web 3D view")
+    run.add_argument("--record", metavar="OUT.html", help="record the run as a 3D animation")
+
+    check = commands.add_parser("check", help="parse and compile a program; report every error")
+    check.add_argument("program", help="the program file, or - for standard input")
+    return parser
+
+
+def read_program(name: str, stdin: TextIO) -> tuple[str, str]:
+    """``(source, file name)`` of a program; undecodable bytes are a syntax error there."""
+    if name == "-":
+        data = stdin.buffer.read() if hasattr(stdin, "buffer") else stdin.read().encode()
+        label = "<stdin>"
+    else:
+        path = Path(name)
+        try:
+            data = path.read_bytes()
+        except OSError as error:
+            raise CosmosError(f"cannot read '{name}': {error.strerror or error}") from None
+        label = name
+    try:
+        return data.decode("utf-8"), label
+    except UnicodeDecodeError as error:
+        before = data[:error.start]
+        line = before.count(b"\n") + 1
+        column = error.start - (before.rfind(b"\n") + 1) + 1
+        text = data.split(b"\n")[line - 1].decode("utf-8", "replace")
+        location = SourceLocation(label, line, column, column + 1, text)
+        raise ProgramErrors([CosmosSyntaxError(
+            f"the program is not UTF-8 text: byte 0x{data[error.start]:02x} cannot be read",
+            location)]) from None
+
+
+#: A line that defines a name, even if it is misspelt: ``POINT p = ...``, ``DEFINE name``.
+_DEFINES = re.compile(r"^\s*(?:[A-Za-z_]\w*\s+([A-Za-z_]\w*)\s*=|(?i:DEFINE)\s+([A-Za-z_]\w*))")
+
+
+def compile_source(source: str, file: str, rate: float = 1000.0):  # noqa: ANN201
+    """Parse and compile; raises :class:`ProgramErrors` with every error found.
+
+    Syntax errors do not stop the compiler: the statements that parsed are compiled too, so
+    one pass reports both kinds. A name whose definition has a syntax error is not reported
+    again as unknown where it is used.
+    """
+    from cosmos.lang.compiler import compile_program
+    from cosmos.lang.parser import parse_all
+
+    program, syntax_errors = parse_all(source, file)
+    if program is None:
+        raise ProgramErrors(list(syntax_errors))
+    if not program.statements and not syntax_errors:
+        first = source.splitlines()[0] if source.strip() else ""
+        raise ProgramErrors([CompileError(
+            "the program has no statements: nothing to run (is it the right file?)",
+            SourceLocation(file, 1, 1, None, first))])
+    lines = source.splitlines()
+    unsure = set()
+    for error in syntax_errors:
+        found = _DEFINES.match(lines[error.line - 1]) if error.line and error.line <= len(
+            lines) else None
+        if found:
+            unsure.add(found[1] or found[2])
+    try:
+        plan = compile_program(program, rate=rate, unsure_names=frozenset(unsure))
+    except ProgramErrors as compiled:
+        errors = sorted([*syntax_errors, *compiled.errors],
+                        key=lambda e: (e.line or 0, e.column or 0))
+        raise ProgramErrors(errors) from None
+    if syntax_errors:
+        raise ProgramErrors(list(syntax_errors))
+    return plan
+
+
+def _print_errors(errors: Sequence[SourceError], stderr: TextIO) -> None:
+    for error in errors:
+        stderr.write(error.render() + "\n")
+    if len(errors) > 1:
+        stderr.write(f"{len(errors)} errors\n")
+
+
+def _check(args: argparse.Namespace, stdin: TextIO, stdout: TextIO, stderr: TextIO) -> int:
+    source, file = read_program(args.program, stdin)
+    plan = compile_source(source, file)
+    stdout.write(f"{file}: no errors ({len(plan.steps)} steps, about "
+                 f"{plan.motion_time:.1f} s of motion)\n")
+    return OK
+
+
+def _run(args: argparse.Namespace, stdin: TextIO, stdout: TextIO, stderr: TextIO) -> int:
+    if args.view or args.record:
+        option = "--view" if args.view else "--record"
+        stderr.write(f"cosmos: error: {option} is not available in this version yet\n")
+        return BAD_PROGRAM
+    source, file = read_program(args.program, stdin)
+    plan = compile_source(source, file, args.servo_rate)
+
+    from cosmos.interp.interpreter import Interpreter
+    from cosmos.observers.progress import Progress, RealTimePacer
+    from cosmos.observers.trace import Trace
+    from cosmos.session import simulated_loop
+
+    loop = simulated_loop(args.servo_rate)
+    progress = Progress(stderr)
+    trace = None
+    if args.trace:
+        try:
+            trace = Trace(args.trace, loop.arm.q.size, loop.controller.robot.torque_limit)
+        except OSError as error:
+            stderr.write(f"cosmos: error: cannot write '{args.trace}': "
+                         f"{error.strerror or error}\n")
+            return BAD_PROGRAM
+        loop.observers.append(trace)
+    loop.observers.append(progress)
+    if args.realtime:
+        loop.observers.append(RealTimePacer())
+    interpreter = Interpreter(loop, stdout=stdout)
+    start = time.perf_counter()
+    try:
+        interpreter.run(plan)
+        if trace:
+            loop.settle_observation()
+            trace.on_tick(loop)  # the final state
+        status = OK
+    except ExecutionError as error:
+        progress.close()
+        stderr.write(error.render() + "\n")
+        status = FAILED
+    except KeyboardInterrupt:
+        progress.close()
+        stderr.write(f"{file}:{loop.line}: interrupted; the arm was holding at "
+                     f"t = {loop.t:.3f} s\n")
+        status = FAILED
+    finally:
+        progress.close()
+        if trace:
+            trace.close()
+    wall = time.perf_counter() - start
+    if progress.enabled or args.stats:
+        stderr.write(f"{file}: {loop.t:.3f} s simulated in {wall:.2f} s "
+                     f"({loop.t / max(wall, 1e-9):.1f}x real time)\n")
+    return status
+
+
+def main(argv: Sequence[str] | None = None, *, stdin: TextIO | None = None,
+         stdout: TextIO | None = None, stderr: TextIO | None = None) -> int:
+    """Run the command line; returns the exit status."""
+    stdin = stdin if stdin is not None else sys.stdin
+    stdout = stdout if stdout is not None else sys.stdout
+    stderr = stderr if stderr is not None else sys.stderr
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help(stderr)
+        return BAD_PROGRAM
+    handler = {"run": _run, "check": _check}[args.command]
+    try:
+        return handler(args, stdin, stdout, stderr)
+    except ProgramErrors as errors:
+        _print_errors(errors.errors, stderr)
+        return BAD_PROGRAM
+    except SourceError as error:
+        _print_errors([error], stderr)
+        return BAD_PROGRAM
+    except CosmosError as error:
+        stderr.write(f"cosmos: error: {error}\n")
+        return BAD_PROGRAM
+
+
+def entry() -> None:
+    """Console-script entry point."""
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""The interpreter: runs a compiled plan on the servo loop."""

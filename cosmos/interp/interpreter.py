@@ -1,0 +1,372 @@
+"""The interpreter: executes a plan on the servo loop, statement by statement.
+
+The arm is always being servoed: between motions the loop holds the last set-point (the
+target of the last move), and every step runs a whole number of servo ticks. A move
+follows its trajectory, then holds the goal until it completes (the contract's tolerances)
+or its time runs out; a failure raises :class:`cosmos.errors.ExecutionError` naming the
+statement's line, with the arm left holding its pose.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TextIO
+
+import numpy as np
+import pinocchio as pin
+
+from cosmos.control import TaskMode
+from cosmos.control import orientation as ori
+from cosmos.errors import CosmosError, ExecutionError, SimulationError
+from cosmos.plan import plan as P
+from cosmos.plan.trajectory import CartesianLine, JointMove, ViaPath
+from cosmos.robot.workspace import Workspace
+from cosmos.servo import ServoLoop
+
+
+@dataclass(frozen=True)
+class Tolerances:
+    """When a motion counts as complete, and how long it may take to get there."""
+
+    position: float = 1e-3  # [m]
+    angle: float = math.radians(0.5)  # [rad]
+    speed: float = 1e-3  # [m/s]
+    joint_angle: float = math.radians(0.05)  # [rad], joint moves
+    joint_speed: float = math.radians(0.1)  # [rad/s], joint moves
+    rest_speed: float = math.radians(1.0)  # [rad/s], every joint, to end a position-only move
+    settle: float = 5.0  # [s] allowed beyond the planned duration
+    angular_speed: float = 1.0  # [rad/s] peak rate that bounds a speed-derived duration
+    joint_rate: float = 1.0  # [rad/s] peak joint rate for a MOVE JOINTS without IN
+    min_duration: float = 0.05  # [s]
+
+
+#: Peak speed of the quintic profile over its average: s'(1/2) = 15/8.
+PROFILE_PEAK = 1.875
+
+
+def format_value(value: object) -> str:
+    """How PRINT shows a value: numbers with %g, positions in metres, poses with RPY [deg]."""
+    if isinstance(value, str):
+        return value
+    if isinstance(value, P.Pose):
+        rpy = np.degrees(ori.rpy_from_quat(value.orientation))
+        return f"{format_value(value.position)} RPY {format_value(rpy)}"
+    if isinstance(value, np.ndarray) and value.ndim:
+        return "(" + ", ".join(f"{float(v):.4f}" for v in value) + ")"
+    return f"{float(value):g}"  # type: ignore[arg-type]
+
+
+class Interpreter:
+    """Runs plans on a servo loop (a controller and an arm).
+
+    Args:
+        loop: the servo loop, at rest at the start of the run.
+        stdout: where PRINT writes.
+        tolerances: completion criteria and allowances.
+        on_tick: called after every tick (pacing, progress); None for none.
+
+    Attributes:
+        hold: the set-point the arm holds between motions (a :class:`Pose`).
+        mode: the task of the hold.
+    """
+
+    def __init__(self, loop: ServoLoop, *, stdout: TextIO | None = None,
+                 tolerances: Tolerances | None = None,
+                 on_tick: Callable[[], None] | None = None) -> None:
+        self.loop = loop
+        self.controller = loop.controller
+        self.robot = loop.controller.robot
+        self.workspace = Workspace.of(self.robot.spec)
+        self.stdout = stdout if stdout is not None else sys.stdout
+        self.tol = tolerances if tolerances is not None else Tolerances()
+        self.on_tick = on_tick
+        self.slots: list[object] = []
+        self.rate = loop.rate
+        self.interrupted = False
+        position, orientation = self.here()
+        self.hold = P.Pose(position, orientation)
+        self.mode = TaskMode.POSE
+        self._joint_hold: np.ndarray | None = None
+        self._hold_setpoint()
+
+    # -- the Context of deferred values ---------------------------------------------------
+    def here(self) -> tuple[np.ndarray, np.ndarray]:
+        """The tool point's live position (3,) [m] and orientation (w, x, y, z)."""
+        self.loop.settle_observation()
+        eedp = self.controller.eedp
+        return eedp.position.copy(), ori.quat_from_matrix(eedp.rotation)
+
+    def slot(self, index: int) -> object:
+        """A value bound at run time."""
+        return self.slots[index]
+
+    # -- running --------------------------------------------------------------------------
+    def run(self, plan: P.Plan) -> None:
+        """Execute every step of ``plan`` in order.
+
+        Raises:
+            ExecutionError: a step failed; the arm holds its pose.
+        """
+        if len(self.slots) < plan.slots:
+            self.slots.extend([None] * (plan.slots - len(self.slots)))
+        for step in plan.steps:
+            self.execute(step)
+
+    def execute(self, step: P.Step) -> None:
+        """Execute one step (the loop's ``line`` says which, for observers)."""
+        self.loop.line = step.line
+        try:
+            handler = self._handlers[type(step)]
+        except KeyError:
+            raise ExecutionError(f"the interpreter cannot run {type(step).__name__} steps",
+                                 step.location) from None
+        try:
+            handler(self, step)
+        except ExecutionError:
+            raise
+        except SimulationError as error:
+            self._hold_here()
+            raise ExecutionError(str(error), step.location) from None
+        except CosmosError as error:
+            self._hold_here()
+            raise ExecutionError(str(error), step.location) from None
+
+    def hold_for(self, duration: float) -> None:
+        """Keep servoing the current hold for ``duration`` [s]."""
+        for _ in range(self._ticks(duration)):
+            self._tick()
+
+    # -- steps ----------------------------------------------------------------------------
+    def _move(self, step: P.Move) -> None:
+        start = self._cartesian_start()
+        target = P.resolve(step.target, self)
+        if isinstance(target, P.Pose):
+            goal = P.Pose(np.asarray(target.position, dtype=float),
+                          ori.normalize_quat(target.orientation))
+        else:
+            position = np.asarray(target, dtype=float)
+            if step.relative:
+                position = start.position + position
+            goal = P.Pose(position, start.orientation)
+        mode = TaskMode.POSITION if (step.orientation is P.Orientation.FREE
+                                     and not isinstance(target, P.Pose)) else TaskMode.POSE
+        vias = [np.asarray(P.resolve(v, self), dtype=float) for v in step.via]
+        if not step.checked:
+            self._check_reach(goal, mode, vias, step)
+        rotation = float(np.linalg.norm(ori.orientation_error(goal.orientation,
+                                                              start.orientation)))
+        points = [start.position, *vias, goal.position]
+        if vias:
+            path = ViaPath(points, start.orientation, goal.orientation, 1.0)
+            length = path.length
+        else:
+            length = float(np.linalg.norm(goal.position - start.position))
+        if step.duration is not None:
+            duration = step.duration
+        else:
+            turning = PROFILE_PEAK * rotation / self.tol.angular_speed
+            duration = max(PROFILE_PEAK * length / step.speed,
+                           turning if mode is TaskMode.POSE else 0.0, self.tol.min_duration)
+        if vias:
+            rows = ViaPath(points, start.orientation, goal.orientation, duration).samples(self.rate)
+        else:
+            rows = CartesianLine(start.position, start.orientation, goal.position,
+                                 goal.orientation, duration).samples(self.rate)
+        if mode is TaskMode.POSITION:
+            self.controller.set_posture(self.loop.arm.q)  # the wrist holds where it is
+        self.mode = mode
+        self.loop.mode = mode
+        self._joint_hold = None
+        cartesian = self.loop.setpoint.cartesian
+        for row in rows:
+            cartesian[:] = row
+            self._tick()
+        self.hold = goal
+        self._settle_cartesian(goal, mode, step, duration)
+
+    def _joint_move(self, step: P.JointMove) -> None:
+        q_start = self._joint_hold if self._joint_hold is not None else self.loop.arm.q.copy()
+        duration = step.duration
+        if duration <= 0.0:
+            spread = float(np.abs(step.q - q_start).max())
+            duration = max(PROFILE_PEAK * spread / self.tol.joint_rate, self.tol.min_duration)
+        samples = JointMove(q_start, step.q, duration).samples(self.rate)
+        positions = self._tool_positions(samples[:, 0])  # the set-point, for observers
+        self.loop.mode = TaskMode.JOINT
+        joints, position = self.loop.setpoint.joints, self.loop.setpoint.position
+        for sample, point in zip(samples, positions, strict=True):
+            joints[:] = sample
+            position[:] = point
+            self._tick()
+        self._joint_hold = step.q.copy()
+        deadline = self._ticks(self.tol.settle)
+        arm = self.loop.arm
+        for _ in range(deadline):
+            if (np.abs(arm.q - step.q).max() <= self.tol.joint_angle
+                    and np.abs(arm.dq).max() <= self.tol.joint_speed):
+                break
+            self._tick()
+        else:
+            worst = int(np.argmax(np.abs(arm.q - step.q)))
+            raise ExecutionError(
+                f"the joint move did not complete: joint {worst + 1} is "
+                f"{math.degrees(abs(arm.q[worst] - step.q[worst])):.2f} deg from its target "
+                f"{self.tol.settle:g} s after the move's {duration:.2f} s", step.location)
+        position, orientation = self._pose_of_joint_hold()
+        self.hold = P.Pose(position, orientation)
+        self.mode = TaskMode.POSE
+
+    def _hold_step(self, step: P.Hold) -> None:
+        arm = self.loop.arm
+        if step.force is not None:
+            arm.apply_force(step.force)
+        try:
+            self.hold_for(step.duration)
+        finally:
+            if step.force is not None:
+                arm.apply_force(np.zeros(3))
+
+    def _set_tool(self, step: P.SetTool) -> None:
+        old = self.controller.robot.tool_offset
+        self.controller.set_tool(step.offset)
+        self.loop.arm.set_tool(step.offset)
+        if self._joint_hold is None:
+            # The arm stays where it is: the hold moves with the tool point.
+            orientation = (self.here()[1] if self.mode is TaskMode.POSITION
+                           else self.hold.orientation)
+            shift = ori.matrix_from_quat(orientation) @ (np.asarray(step.offset) - old)
+            self.hold = P.Pose(self.hold.position + shift, orientation)
+        self._hold_setpoint()
+
+    def _set_gains(self, step: P.SetGains) -> None:
+        from cosmos.control.setpoint import Gains
+
+        self.controller.set_gains(Gains(step.kp, step.kv, joint_kp=step.kp, joint_kv=step.kv))
+
+    def _print(self, step: P.Print) -> None:
+        text = " ".join(format_value(P.resolve(item, self)) for item in step.items)
+        self.stdout.write(text + "\n")
+        self.stdout.flush()
+
+    def _bind(self, step: P.Bind) -> None:
+        self.slots[step.slot] = step.value.evaluate(self)
+
+    _handlers: dict[type, Callable[[Interpreter, P.Step], None]] = {
+        P.Move: _move,  # type: ignore[dict-item]
+        P.JointMove: _joint_move,  # type: ignore[dict-item]
+        P.Hold: _hold_step,  # type: ignore[dict-item]
+        P.SetTool: _set_tool,  # type: ignore[dict-item]
+        P.SetGains: _set_gains,  # type: ignore[dict-item]
+        P.Print: _print,  # type: ignore[dict-item]
+        P.Bind: _bind,  # type: ignore[dict-item]
+    }
+
+    # -- helpers --------------------------------------------------------------------------
+    def _tick(self) -> None:
+        self.loop.tick()
+        if self.on_tick is not None:
+            self.on_tick()
+
+    def _ticks(self, duration: float) -> int:
+        return max(0, int(round(duration * self.rate)))
+
+    def _hold_setpoint(self) -> None:
+        """Make the loop servo to the current hold."""
+        if self._joint_hold is not None:
+            self.loop.mode = TaskMode.JOINT
+            self.loop.setpoint.hold_joints(self._joint_hold)
+        else:
+            self.loop.mode = self.mode
+            self.loop.setpoint.hold(self.hold.position, self.hold.orientation)
+
+    def _hold_here(self) -> None:
+        """After a failure: hold the pose the arm is in now, at rest."""
+        try:
+            position, orientation = self.here()
+        except CosmosError:
+            return
+        self._joint_hold = None
+        self.mode = TaskMode.POSE
+        self.hold = P.Pose(position, orientation)
+        self._hold_setpoint()
+
+    def _cartesian_start(self) -> P.Pose:
+        """The set-point a Cartesian motion starts from (continuous with the hold)."""
+        if self._joint_hold is not None:
+            position, orientation = self._pose_of_joint_hold()
+            return P.Pose(position, orientation)
+        if self.mode is TaskMode.POSITION:
+            _, orientation = self.here()  # the orientation was free: take it as it is
+            return P.Pose(self.hold.position, orientation)
+        return self.hold
+
+    def _pose_of_joint_hold(self) -> tuple[np.ndarray, np.ndarray]:
+        model, frame = self.robot.model, self.robot.tool_frame
+        data = model.createData()
+        pin.forwardKinematics(model, data, self._joint_hold)
+        placement = pin.updateFramePlacement(model, data, frame)
+        return placement.translation.copy(), ori.quat_from_matrix(placement.rotation)
+
+    def _tool_positions(self, qs: np.ndarray) -> np.ndarray:
+        """The tool point's position (N, 3) at each joint configuration of ``qs`` (N, n)."""
+        model, frame = self.robot.model, self.robot.tool_frame
+        data = model.createData()
+        out = np.empty((len(qs), 3))
+        for i, q in enumerate(qs):
+            pin.forwardKinematics(model, data, q)
+            out[i] = pin.updateFramePlacement(model, data, frame).translation
+        return out
+
+    def _check_reach(self, goal: P.Pose, mode: TaskMode, vias: list[np.ndarray],
+                     step: P.Step) -> None:
+        rotation = None if mode is TaskMode.POSITION else ori.matrix_from_quat(goal.orientation)
+        tool = self.robot.tool_offset
+        for point in [*vias, goal.position]:
+            problem = self.workspace.pose_problem(point, rotation, tool)
+            if problem:
+                raise ExecutionError(
+                    f"target {format_value(point)} is out of reach: {problem}", step.location)
+
+    def _settle_cartesian(self, goal: P.Pose, mode: TaskMode, step: P.Step,
+                          duration: float) -> None:
+        """Hold the goal until the move completes, or fail when its allowance runs out.
+
+        The controller's last tick measured the error to the set-point, which is now the
+        goal, and the tool's velocity; those are what completion is judged on.
+        """
+        controller, tol = self.controller, self.tol
+        e, velocity, dq = controller.error, controller.tool_velocity, self.loop.arm.dq
+        check_angle = mode is TaskMode.POSE
+        error = angle = speed = math.inf
+        for _ in range(self._ticks(tol.settle) + 1):
+            self._tick()
+            error = math.hypot(e[0], e[1], e[2])
+            angle = math.hypot(e[3], e[4], e[5])  # zero for a position-only task
+            speed = math.hypot(velocity[0], velocity[1], velocity[2])
+            if error <= tol.position and angle <= tol.angle and speed <= tol.speed and (
+                    check_angle or max(abs(dq.max()), abs(dq.min())) <= tol.rest_speed):
+                return  # (without an orientation task the null space must be at rest too)
+        reason = self._why_not_complete(error, angle, speed)
+        raise ExecutionError(
+            f"the move did not complete in its {duration:.2f} s and {tol.settle:g} s more: "
+            f"{reason}", step.location)
+
+    def _why_not_complete(self, error: float, angle: float, speed: float) -> str:
+        arm = self.loop.arm
+        lower, upper = self.robot.lower, self.robot.upper
+        at_stop = [i for i in range(len(arm.q))
+                   if arm.q[i] <= lower[i] + 1e-6 or arm.q[i] >= upper[i] - 1e-6]
+        parts = [f"the tool point is still {error * 1e3:.1f} mm"]
+        if angle > self.tol.angle:
+            parts.append(f"{math.degrees(angle):.2f} deg")
+        text = " and ".join(parts) + " from the target"
+        if speed > self.tol.speed:
+            text += f" and moving at {speed * 1e3:.1f} mm/s"
+        if at_stop:
+            names = ", ".join(f"joint {i + 1} ({math.degrees(arm.q[i]):.1f} deg)"
+                              for i in at_stop)
+            text += f", with {names} at its limit"
+        return text

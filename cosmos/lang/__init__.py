@@ -1,0 +1,1 @@
+"""The language: grammar and parser (source -> syntax tree), units, and the compiler (-> plan)."""

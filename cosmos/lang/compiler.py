@@ -1,0 +1,773 @@
+"""The compiler: syntax tree -> plan, with names resolved, units in SI and static checks.
+
+One pass over the program, statement by statement, collects every error it can find
+(:class:`cosmos.errors.CompileError`, each at its line and column) instead of stopping at the
+first; a statement with an error is left out and the pass goes on. The pass
+
+- resolves names (POINT, FRAME, LET, DEFINE) in program order, with a near match for an
+  unknown one, and refuses to redefine a name as another kind;
+- converts every value to SI units, checking kinds (a length is not a time) and shapes (a
+  point has 3 components, a joint vector 6);
+- expands procedures and REPEAT blocks into a flat sequence of steps;
+- follows the pose the arm will hold after each motion, so that targets (and MOVE BY
+  offsets from them) are checked against the arm's reach, joint moves against the joint
+  limits, and orientation vectors for a non-zero length;
+- defers what depends on the live arm (HERE and names bound from it) to run time.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, ClassVar, NamedTuple
+
+import numpy as np
+
+from cosmos.control import orientation as ori
+from cosmos.errors import CompileError, ProgramErrors, SourceError, SourceLocation
+from cosmos.lang import syntax as S
+from cosmos.lang.units import DEFAULT_FACTOR, UNITS, WORDS, Kind
+from cosmos.plan import plan as P
+from cosmos.robot.spec import ArmSpec, puma560_spec
+from cosmos.robot.workspace import Workspace
+
+#: Most steps a program may expand to (procedures and REPEAT included).
+MAX_STEPS = 1_000_000
+#: Default peak Cartesian speed of MOVE before any SPEED statement [m/s].
+DEFAULT_SPEED = 0.2
+#: Operational-space stiffness before any GAINS statement [1/s^2].
+DEFAULT_KP = 400.0
+
+Evaluator = Callable[[P.Context], object]
+
+#: The words that begin statements, for the near match of a misspelt one.
+STATEMENT_WORDS = ("POINT", "FRAME", "LET", "MOVE", "HOME", "WAIT", "SPEED", "GAINS", "TOOL",
+                   "COMPLY", "STIFF", "PUSH", "AVOID", "SHIFT", "FORGET", "REPEAT", "DEFINE",
+                   "END", "PRINT")
+
+
+class _Unsure(Exception):
+    """A statement uses a name whose definition had a syntax error: leave it out quietly."""
+
+
+class Val(NamedTuple):
+    """A value being compiled: its shape, kind, and either a constant or a deferred evaluator.
+
+    ``shape`` is 0 for a number, n for a vector of n components, and -1 for a pose (a
+    FRAME). ``kind`` is None for numbers written without a unit, which take the default unit
+    of the place they are used in. Deferred values always have a kind.
+    """
+
+    shape: int
+    kind: Kind | None
+    const: Any  # float, np.ndarray or P.Pose; None when deferred
+    deferred: Evaluator | None
+    pos: S.Pos
+    unit: str | None = None  # the unit as written, on literals, for messages
+
+    @property
+    def is_const(self) -> bool:
+        """True if the value is known at compile time."""
+        return self.deferred is None
+
+
+@dataclass
+class Binding:
+    """What a name stands for."""
+
+    kind: str  # "point", "frame", "number", "procedure", "obstacle"
+    value: object
+    pos: S.Pos
+
+
+def _describe(val: Val) -> str:
+    """``a length vector of 3``, ``a number``, ``a frame``: what a value is, for messages."""
+    if val.shape == -1:
+        return "a frame"
+    what = "a number" if val.shape == 0 else f"a vector of {val.shape} components"
+    if val.kind is not None:
+        what += f" ({val.kind.value}"
+        what += f", unit {val.unit})" if val.unit else ")"
+    return what
+
+
+class Compiler:
+    """Compiles one program; use :func:`compile_program`.
+
+    Args:
+        program: the syntax tree.
+        robot: the arm the program is for (its reach, limits and home pose), as its table.
+        rate: the servo rate [Hz] the plan will run at (for the gains' stability check).
+        unsure_names: names whose definitions did not parse: a statement using one is left
+            out without an error of its own (the syntax error already speaks for it).
+    """
+
+    _handlers: ClassVar[dict[type, Callable[[Compiler, Any], None]]]
+
+    def __init__(self, program: S.Program, robot: ArmSpec, rate: float,
+                 unsure_names: frozenset[str] = frozenset()) -> None:
+        self.program = program
+        self.unsure_names = unsure_names
+        self.robot = robot
+        self.rate = rate
+        self.lines = program.source.splitlines()
+        self.workspace = Workspace.of(robot)
+        self.names: dict[str, Binding] = {}
+        self.steps: list[P.Step] = []
+        self.errors: list[SourceError] = []
+        self._seen_errors: set[tuple[int, int, str]] = set()
+        self.slots = 0
+        self.speed = DEFAULT_SPEED
+        self.tool = np.zeros(3)
+        self.motion_time = 0.0
+        self._calls: list[str] = []
+        self._overflow = False
+        home_position, home_orientation = self._pose_at(robot.posture("home"))
+        # The pose the arm will hold after the statements so far (None: known at run time).
+        self.position: np.ndarray | None = home_position
+        self.orientation: np.ndarray | None = home_orientation
+
+    # -- entry ----------------------------------------------------------------------------
+    def compile(self) -> P.Plan:
+        """The plan, or :class:`ProgramErrors` with every error found."""
+        self._block(self.program.statements)
+        if self.errors:
+            self.errors.sort(key=lambda e: (e.line or 0, e.column or 0))
+            raise ProgramErrors(self.errors)
+        return P.Plan(tuple(self.steps), self.program.file, self.slots, self.motion_time)
+
+    def _block(self, statements: tuple[S.Stmt, ...]) -> int:
+        """Compile statements in order; returns how many errors they produced."""
+        before = len(self.errors)
+        for statement in statements:
+            if self._overflow:
+                break
+            handler = self._handlers.get(type(statement))
+            try:
+                if handler is None:
+                    raise self._error(f"{type(statement).__name__} is not supported",
+                                      statement.pos)
+                handler(self, statement)
+            except CompileError as error:
+                self._report(error)
+            except _Unsure:
+                pass
+        return len(self.errors) - before
+
+    # -- errors and locations -------------------------------------------------------------
+    def location(self, pos: S.Pos) -> SourceLocation:
+        """The source location of ``pos``, with its line's text for the caret."""
+        text = self.lines[pos.line - 1] if 0 < pos.line <= len(self.lines) else ""
+        end = pos.end_column if pos.end_line == pos.line else len(text) + 1
+        return SourceLocation(self.program.file, pos.line, pos.column, end, text)
+
+    def _error(self, message: str, pos: S.Pos) -> CompileError:
+        if self._calls:
+            message += f" (in procedure '{self._calls[-1]}')"
+        return CompileError(message, self.location(pos))
+
+    def _report(self, error: CompileError) -> None:
+        key = (error.line or 0, error.column or 0, error.message)
+        if key not in self._seen_errors:
+            self._seen_errors.add(key)
+            self.errors.append(error)
+
+    def _add(self, step: P.Step) -> None:
+        if len(self.steps) >= MAX_STEPS:
+            self._overflow = True
+            raise CompileError(f"the program expands to more than {MAX_STEPS:,} steps "
+                               "(procedures and REPEAT included)", step.location)
+        self.steps.append(step)
+
+    # -- names ----------------------------------------------------------------------------
+    def _define(self, name: str, kind: str, value: object, pos: S.Pos) -> None:
+        old = self.names.get(name)
+        if old is not None and old.kind != kind:
+            raise self._error(f"'{name}' is already a {old.kind} (line {old.pos.line}); "
+                              f"it cannot be redefined as a {kind}", pos)
+        if old is not None and kind in ("obstacle", "procedure"):
+            raise self._error(f"{kind} '{name}' is already defined at line {old.pos.line}", pos)
+        self.names[name] = Binding(kind, value, pos)
+
+    def _lookup(self, name: str, pos: S.Pos) -> Binding:
+        binding = self.names.get(name)
+        if binding is None and name in self.unsure_names:
+            raise _Unsure(name)
+        if binding is None:
+            near = difflib.get_close_matches(name, list(self.names), n=1, cutoff=0.5)
+            hint = f" (did you mean '{near[0]}'?)" if near else ""
+            if not near and self.names:
+                known = sorted(self.names)
+                listed = ", ".join(known[:8]) + (", ..." if len(known) > 8 else "")
+                hint = f" (defined so far: {listed})"
+            raise self._error(f"unknown name '{name}'{hint}", pos)
+        return binding
+
+    # -- expressions ----------------------------------------------------------------------
+    def value(self, expr: S.Expr) -> Val:
+        """Evaluate an expression to a typed value (constant or deferred)."""
+        return self._evaluators[type(expr)](self, expr)
+
+    def _eval_Number(self, expr: S.Number) -> Val:
+        if expr.unit is None:
+            return Val(0, None, float(expr.value), None, expr.pos)
+        kind, factor = self._unit(expr.unit, expr.pos)
+        return Val(0, kind, expr.value * factor, None, expr.pos, expr.unit)
+
+    def _unit(self, word: str, pos: S.Pos) -> tuple[Kind, float]:
+        try:
+            return UNITS[word.upper()]
+        except KeyError:
+            raise self._error(f"unknown unit '{word}'", pos) from None
+
+    def _eval_Vector(self, expr: S.Vector) -> Val:
+        components = expr.components
+        if all(type(c) is S.Number and c.unit is None for c in components):
+            # The common case, (0.5, 0, 0.4) MM: plain numbers, one unit or none.
+            values: np.ndarray = np.array([c.value for c in components],  # type: ignore[union-attr]
+                                          dtype=float)
+            if expr.unit is None:
+                return Val(len(components), None, values, None, expr.pos)
+            kind, factor = self._unit(expr.unit, expr.pos)
+            return Val(len(components), kind, values * factor, None, expr.pos, expr.unit)
+        parts = [self.value(c) for c in components]
+        for part in parts:
+            if part.shape != 0:
+                raise self._error(f"a vector's components must be numbers, found "
+                                  f"{_describe(part)}", part.pos)
+        if expr.unit is not None:
+            kind, factor = self._unit(expr.unit, expr.pos)
+            for part in parts:
+                if part.kind is not None:
+                    raise self._error(f"this component has its own unit ({part.kind.value}), "
+                                      f"but the vector's unit {expr.unit} applies to every "
+                                      "component", part.pos)
+            values = np.array([float(p.const) for p in parts]) * factor  # type: ignore[arg-type]
+            return Val(len(parts), kind, values, None, expr.pos, expr.unit)
+        kinds = {p.kind for p in parts if p.kind is not None}
+        if len(kinds) > 1:
+            names = " and ".join(sorted(k.value for k in kinds))
+            raise self._error(f"a vector's components must all be of one kind, found {names}",
+                              expr.pos)
+        common = kinds.pop() if kinds else None
+        values = np.array([self._as_kind(p, common) for p in parts])
+        return Val(len(parts), common, values, None, expr.pos)
+
+    @staticmethod
+    def _as_kind(val: Val, kind: Kind | None) -> float:
+        """A constant scalar in the SI unit of ``kind`` (raw numbers take its default unit)."""
+        number = float(val.const)  # type: ignore[arg-type]
+        if val.kind is None and kind is not None:
+            number *= DEFAULT_FACTOR[kind]
+        return number
+
+    def _eval_Name(self, expr: S.Name) -> Val:
+        binding = self._lookup(expr.id, expr.pos)
+        if binding.kind == "point":
+            return self._stored(binding.value, 3, Kind.LENGTH, expr.pos)
+        if binding.kind == "frame":
+            return self._stored(binding.value, -1, Kind.LENGTH, expr.pos)
+        if binding.kind == "number":
+            val: Val = binding.value  # type: ignore[assignment]
+            return Val(val.shape, val.kind, val.const, None, expr.pos)
+        raise self._error(f"'{expr.id}' is a {binding.kind}, not a value", expr.pos)
+
+    @staticmethod
+    def _stored(value: object, shape: int, kind: Kind, pos: S.Pos) -> Val:
+        if isinstance(value, P.Deferred):
+            return Val(shape, kind, None, value.evaluate, pos)
+        return Val(shape, kind, value, None, pos)
+
+    def _eval_Here(self, expr: S.Here) -> Val:
+        return Val(3, Kind.LENGTH, None, lambda ctx: ctx.here()[0], expr.pos)
+
+    def _eval_Neg(self, expr: S.Neg) -> Val:
+        val = self.value(expr.operand)
+        if val.shape == -1:
+            raise self._error("a frame cannot be negated", expr.pos)
+        return self._combine(val, None, lambda a, _: -a, val.kind, val.shape, expr.pos)
+
+    def _eval_BinOp(self, expr: S.BinOp) -> Val:
+        left, right = self.value(expr.left), self.value(expr.right)
+        op = expr.op
+        if op in "+-":
+            return self._add_sub(left, right, op, expr.pos)
+        return self._mul_div(left, right, op, expr.pos)
+
+    def _add_sub(self, left: Val, right: Val, op: str, pos: S.Pos) -> Val:
+        verb = "add" if op == "+" else "subtract"
+        if left.shape == -1 and right.shape == 3:  # a frame shifted by an offset
+            kind = self._unify(Kind.LENGTH, right, verb, pos)
+            sign = 1.0 if op == "+" else -1.0
+
+            def shift(frame: object, offset: object) -> P.Pose:
+                f: P.Pose = frame  # type: ignore[assignment]
+                return P.Pose(f.position + sign * np.asarray(offset), f.orientation)
+
+            return self._combine(left, self._converted(right, kind), shift, kind, -1, pos)
+        if left.shape != right.shape or left.shape == -1:
+            raise self._error(f"cannot {verb} {_describe(right)} {'to' if op == '+' else 'from'} "
+                              f"{_describe(left)}", pos)
+        kind = self._unify(left.kind, right, verb, pos)
+        a, b = self._converted(left, kind), self._converted(right, kind)
+        fn = (lambda x, y: x + y) if op == "+" else (lambda x, y: x - y)
+        return self._combine(a, b, fn, kind, left.shape, pos)
+
+    def _unify(self, kind: Kind | None, other: Val, verb: str, pos: S.Pos) -> Kind | None:
+        if kind is None:
+            return other.kind
+        if other.kind is None or other.kind is kind:
+            return kind
+        raise self._error(f"cannot {verb} {other.kind.article} and {kind.article}", pos)
+
+    @staticmethod
+    def _converted(val: Val, kind: Kind | None) -> Val:
+        """``val`` with raw numbers read in the default unit of ``kind``."""
+        if val.kind is not None or kind is None or not val.is_const:
+            return val
+        factor = DEFAULT_FACTOR[kind]
+        const = val.const * factor if factor != 1.0 else val.const  # type: ignore[operator]
+        return Val(val.shape, kind, const, None, val.pos)
+
+    def _mul_div(self, left: Val, right: Val, op: str, pos: S.Pos) -> Val:
+        if -1 in (left.shape, right.shape):
+            raise self._error("a frame cannot be multiplied or divided", pos)
+        if op == "*":
+            if left.shape and right.shape:
+                raise self._error("cannot multiply two vectors", pos)
+            if left.kind is not None and right.kind is not None:
+                raise self._error(f"cannot multiply {left.kind.article} by "
+                                  f"{right.kind.article}", pos)
+            kind = left.kind or right.kind
+            return self._combine(left, right, lambda a, b: a * b, kind,
+                                 max(left.shape, right.shape), pos)
+        if right.shape:
+            raise self._error("cannot divide by a vector", pos)
+        if right.is_const and float(right.const) == 0.0:  # type: ignore[arg-type]
+            raise self._error("division by zero", right.pos)
+        if right.kind is None:
+            kind = left.kind
+        elif right.kind is left.kind:
+            kind = None  # a ratio of like quantities is a plain number
+        else:
+            raise self._error(f"cannot divide {_describe(left)} by {right.kind.article}", pos)
+        return self._combine(left, right, lambda a, b: a / b, kind, left.shape, pos)
+
+    @staticmethod
+    def _combine(a: Val, b: Val | None, fn: Callable[[Any, Any], Any],
+                 kind: Kind | None, shape: int, pos: S.Pos) -> Val:
+        """Apply ``fn`` now if both are constants, else defer it to run time."""
+        if a.is_const and (b is None or b.is_const):
+            return Val(shape, kind, fn(a.const, b.const if b else None), None, pos)
+        fa = a.deferred if a.deferred else (lambda _ctx, c=a.const: c)
+        fb = None
+        if b is not None:
+            fb = b.deferred if b.deferred else (lambda _ctx, c=b.const: c)
+
+        def deferred(ctx: P.Context) -> object:
+            return fn(fa(ctx), fb(ctx) if fb else None)
+
+        return Val(shape, kind, None, deferred, pos)
+
+    _evaluators: dict[type, Callable[[Compiler, S.Expr], Val]] = {
+        S.Number: _eval_Number, S.Vector: _eval_Vector, S.Name: _eval_Name,  # type: ignore[dict-item]
+        S.Here: _eval_Here, S.Neg: _eval_Neg, S.BinOp: _eval_BinOp,  # type: ignore[dict-item]
+    }
+
+    # -- expecting a kind of value --------------------------------------------------------
+    def _expect(self, val: Val, kind: Kind, shape: int, what: str) -> Val:
+        """``val`` as ``shape`` components of ``kind`` in SI units, or a CompileError."""
+        if val.shape != shape:
+            wanted = "a number" if shape == 0 else f"a vector of {shape} components"
+            if shape == 3 and val.shape == -1:
+                wanted = "a position"
+            raise self._error(f"{what} must be {wanted}, found {_describe(val)}", val.pos)
+        if val.kind is not None and val.kind is not kind:
+            unit = f" (the unit {val.unit} is for {val.kind.value})" if val.unit else ""
+            raise self._error(f"{what} must be {kind.article} (units {WORDS[kind]}), found "
+                              f"{val.kind.article}{unit}", val.pos)
+        return self._converted(val, kind)
+
+    def constant(self, expr: S.Expr, kind: Kind | None, shape: int, what: str):  # noqa: ANN201
+        """A compile-time constant of ``kind`` and ``shape`` in SI units (float or array)."""
+        val = self.value(expr)
+        if kind is None:
+            if val.kind is not None:
+                raise self._error(f"{what} is a plain number, found {_describe(val)}", val.pos)
+            if val.shape != shape:
+                raise self._error(f"{what} must be "
+                                  f"{'a number' if shape == 0 else f'a vector of {shape}'}, "
+                                  f"found {_describe(val)}", val.pos)
+        else:
+            val = self._expect(val, kind, shape, what)
+        if not val.is_const:
+            raise self._error(f"{what} must be known before the program runs; it depends on "
+                              "HERE", val.pos)
+        return float(val.const) if shape == 0 else np.asarray(val.const, dtype=float)  # type: ignore[arg-type]
+
+    def _positive(self, expr: S.Expr, kind: Kind, what: str, allow_zero: bool = False) -> float:
+        number = float(self.constant(expr, kind, 0, what))
+        if not math.isfinite(number) or number < 0 or (number == 0 and not allow_zero):
+            bound = "at least 0" if allow_zero else "more than 0"
+            raise self._error(f"{what} must be {bound}, found {number:g}", expr.pos)
+        return number
+
+    def _point(self, expr: S.Expr, what: str) -> Val:
+        """A position: a point (or a frame's position), constant or deferred."""
+        val = self.value(expr)
+        if val.shape == -1:
+            if val.is_const:
+                return Val(3, Kind.LENGTH, val.const.position, None, val.pos)  # type: ignore[union-attr]
+            fn = val.deferred
+            return Val(3, Kind.LENGTH, None, lambda ctx: fn(ctx).position, val.pos)  # type: ignore[misc,union-attr]
+        return self._expect(val, Kind.LENGTH, 3, what)
+
+    def _direction(self, expr: S.Expr, what: str) -> np.ndarray:
+        vector = self.constant(expr, Kind.LENGTH, 3, what)
+        norm = float(np.linalg.norm(vector))
+        if norm < 1e-12:
+            raise self._error(f"{what} has zero length: a direction needs a non-zero vector",
+                              expr.pos)
+        return vector / norm
+
+    def _orientation(self, node: S.Rpy | S.Quat) -> np.ndarray:
+        if isinstance(node, S.Rpy):
+            roll, pitch, yaw = self.constant(node.angles, Kind.ANGLE, 3, "RPY")
+            return ori.quat_from_rpy(roll, pitch, yaw)
+        wxyz = self.constant(node.wxyz, None, 4, "QUAT")
+        norm = float(np.linalg.norm(wxyz))
+        if norm < 1e-9:
+            raise self._error("QUAT (0, 0, 0, 0) has zero length: it is no orientation",
+                              node.wxyz.pos)
+        return wxyz / norm
+
+    # -- values and names -----------------------------------------------------------------
+    def _PointDef(self, st: S.PointDef) -> None:
+        val = self._point(st.value, "a POINT")
+        if val.is_const:
+            self._define(st.name, "point", np.asarray(val.const, dtype=float), st.pos)
+        else:
+            self._define(st.name, "point", self._bind(val.deferred, st.pos), st.pos)  # type: ignore[arg-type]
+
+    def _FrameDef(self, st: S.FrameDef) -> None:
+        if isinstance(st.position, S.Here) and st.orientation is None:
+            pose = self._bind(lambda ctx: P.Pose(*ctx.here()), st.pos)
+            self._define(st.name, "frame", pose, st.pos)
+            return
+        val = self.value(st.position)
+        if val.shape == -1 and st.orientation is None:
+            frame: object = val.const if val.is_const else self._bind(val.deferred, st.pos)  # type: ignore[arg-type]
+            self._define(st.name, "frame", frame, st.pos)
+            return
+        if st.orientation is None:
+            raise self._error("a FRAME needs an orientation: add RPY (roll, pitch, yaw) or "
+                              "QUAT (w, x, y, z), or write FRAME name = HERE", st.pos)
+        position = self._point(st.position, "a FRAME's position")
+        quat = self._orientation(st.orientation)
+        self._define(st.name, "frame", self._frame(position, quat, st.pos), st.pos)
+
+    def _LetDef(self, st: S.LetDef) -> None:
+        val = self.value(st.value)
+        if val.shape != 0:
+            raise self._error(f"LET defines a number, found {_describe(val)}; use POINT for a "
+                              "position", st.value.pos)
+        self._define(st.name, "number", val, st.pos)
+
+    def _bind(self, evaluate: Evaluator, pos: S.Pos) -> P.Deferred:
+        """A run-time slot filled, when this statement runs, with ``evaluate``'s value."""
+        index = self.slots
+        self.slots += 1
+        self._add(P.Bind(self.location(pos), index, P.Deferred(evaluate)))
+        return P.Deferred(lambda ctx: ctx.slot(index))
+
+    # -- motion ---------------------------------------------------------------------------
+    def _timing(self, duration: S.Expr | None, speed: S.Expr | None) -> tuple[float | None, float]:
+        if duration is not None and speed is not None:
+            raise self._error("give the move either IN (a duration) or SPEED, not both",
+                              speed.pos)
+        time = self._positive(duration, Kind.TIME, "IN") if duration is not None else None
+        peak = self._positive(speed, Kind.SPEED, "SPEED") if speed is not None else self.speed
+        return time, peak
+
+    def _MoveTo(self, st: S.MoveTo) -> None:
+        duration, speed = self._timing(st.duration, st.speed)
+        val = self.value(st.target)
+        free = isinstance(st.orient, S.OrientFree)
+        target: object
+        orientation: np.ndarray | None
+        if isinstance(st.orient, (S.Rpy, S.Quat)):
+            position = self._point(st.target, "the target of MOVE TO")
+            quat = self._orientation(st.orient)
+            target = self._frame(position, quat)
+            orientation = quat
+        elif val.shape == -1 and not free:
+            target = val.const if val.is_const else P.Deferred(val.deferred)  # type: ignore[arg-type]
+            orientation = val.const.orientation if val.is_const else None  # type: ignore[union-attr]
+        else:
+            position = self._point(st.target, "the target of MOVE TO")
+            target = position.const if position.is_const else P.Deferred(position.deferred)  # type: ignore[arg-type]
+            orientation = None if free else self.orientation
+        vias = []
+        for expr in st.via:
+            via = self._point(expr, "a VIA point")
+            vias.append(via.const if via.is_const else P.Deferred(via.deferred))  # type: ignore[arg-type]
+        goal = target.position if isinstance(target, P.Pose) else target
+        checked = self._check_path(goal, orientation, free, vias, st)
+        mode = P.Orientation.FREE if free else P.Orientation.HOLD
+        self._add(P.Move(self.location(st.pos), target, False, mode, tuple(vias), duration,
+                         speed, checked))
+        self._moved(goal, orientation, duration, speed)
+
+    def _frame(self, position: Val, quat: np.ndarray, bind_at: S.Pos | None = None) -> Any:
+        """A pose of ``position`` and ``quat``: a constant, or deferred.
+
+        A deferred pose that a name stands for is bound to a slot at ``bind_at``, so that
+        the name keeps the value HERE had when its definition ran.
+        """
+        if position.is_const:
+            return P.Pose(np.asarray(position.const, dtype=float), quat)
+        fn = position.deferred
+        assert fn is not None
+
+        def pose(ctx: P.Context) -> P.Pose:
+            return P.Pose(np.asarray(fn(ctx), dtype=float), quat)
+
+        return self._bind(pose, bind_at) if bind_at is not None else P.Deferred(pose)
+
+    def _MoveBy(self, st: S.MoveBy) -> None:
+        duration, speed = self._timing(st.duration, st.speed)
+        offset = self._expect(self.value(st.offset), Kind.LENGTH, 3, "the offset of MOVE BY")
+        if not offset.is_const:
+            raise self._error("the offset of MOVE BY must be known before the program runs; "
+                              "use MOVE TO HERE + offset", st.offset.pos)
+        delta = np.asarray(offset.const, dtype=float)
+        goal = None if self.position is None else self.position + delta
+        checked = self._check_path(goal, self.orientation, False, [], st)
+        self._add(P.Move(self.location(st.pos), delta, True, P.Orientation.HOLD, (), duration,
+                         speed, checked))
+        self._moved(goal, self.orientation, duration, speed)
+
+    def _moved(self, goal: object, orientation: np.ndarray | None, duration: float | None,
+               speed: float) -> None:
+        """Follow the held pose after a move, and the motion time."""
+        start = self.position
+        self.position = goal if isinstance(goal, np.ndarray) else None
+        self.orientation = orientation
+        if duration is not None:
+            self.motion_time += duration
+        elif start is not None and self.position is not None:
+            self.motion_time += 1.875 * math.dist(self.position, start) / speed
+
+    def _check_path(self, goal: object, orientation: np.ndarray | None, free: bool,
+                    vias: list[object], st: S.Stmt) -> bool:
+        """Check a move's target (and via points) against the reach, where known statically.
+
+        Returns True if the whole move was checked, False if the run time must check it.
+        """
+        tooled = bool(self.tool.any())
+        rotation = None
+        if tooled and not free and orientation is not None:
+            rotation = self._rotation(orientation)
+        complete = rotation is not None or free or not tooled
+        points = [v for v in vias if isinstance(v, np.ndarray)]
+        complete &= len(points) == len(vias)
+        if isinstance(goal, np.ndarray):
+            points.append(goal)
+        else:
+            complete = False
+        workspace = self.workspace
+        for point in points:
+            if not tooled:
+                problem = workspace.wrist_problem(point)
+            else:
+                problem = workspace.pose_problem(point, rotation, self.tool)
+            if problem:
+                raise self._error(f"target {self._show(point)} is out of reach: {problem}",
+                                  st.pos)
+        if self.position is not None and isinstance(goal, np.ndarray) and not vias:
+            self._check_line(self.position, goal, st)
+        return complete
+
+    def _rotation(self, quat: np.ndarray) -> np.ndarray:
+        """The rotation matrix of ``quat`` (cached: one orientation is held for many moves)."""
+        if self._rotation_cache[0] is not quat:
+            self._rotation_cache = (quat, ori.matrix_from_quat(quat))
+        return self._rotation_cache[1]
+
+    _rotation_cache: tuple[object, np.ndarray] = (None, np.eye(3))
+
+    def _check_line(self, start: np.ndarray, goal: np.ndarray, st: S.Stmt) -> None:
+        """A straight line between two reachable points can still cross the shoulder's axis."""
+        ax, ay, bx, by = float(start[0]), float(start[1]), float(goal[0]), float(goal[1])
+        dx, dy = bx - ax, by - ay
+        length2 = dx * dx + dy * dy
+        if length2 == 0.0:
+            return
+        t = -(ax * dx + ay * dy) / length2
+        if not 0.0 < t < 1.0:
+            return  # the closest point to the axis is an end point, already checked
+        closest = math.hypot(ax + t * dx, ay + t * dy)
+        limit = self.workspace.shoulder_offset - float(np.linalg.norm(self.tool))
+        if closest < limit:
+            raise self._error(
+                f"the straight line to {self._show(goal)} passes {closest:.3f} m from the axis "
+                f"of joint 1, where the arm cannot reach (its shoulder offset is "
+                f"{self.workspace.shoulder_offset:.3f} m); add a VIA point around it", st.pos)
+
+    @staticmethod
+    def _show(point: np.ndarray) -> str:
+        return "(" + ", ".join(f"{v:.3f}" for v in point) + ")"
+
+    def _MoveJoints(self, st: S.MoveJoints) -> None:
+        n = self.robot.nv
+        q = self.constant(st.joints, Kind.ANGLE, n, "MOVE JOINTS")
+        lower, upper = self.robot.lower, self.robot.upper
+        for i in range(n):
+            if not lower[i] - 1e-9 <= q[i] <= upper[i] + 1e-9:
+                component = st.joints.components[i].pos if isinstance(st.joints, S.Vector) \
+                    else st.joints.pos
+                raise self._error(
+                    f"joint {i + 1} = {math.degrees(q[i]):.1f} deg is outside its range "
+                    f"{math.degrees(lower[i]):.0f} .. {math.degrees(upper[i]):.0f} deg",
+                    component)
+        duration = self._positive(st.duration, Kind.TIME, "IN") if st.duration else 0.0
+        self._joint_move(q, duration, st.pos)
+
+    def _joint_move(self, q: np.ndarray, duration: float, pos: S.Pos) -> None:
+        self._add(P.JointMove(self.location(pos), q, duration))
+        self.position, self.orientation = self._pose_at(q)
+        self.motion_time += duration if duration > 0 else 1.875 * float(np.abs(q).max())
+
+    def _Home(self, st: S.Home) -> None:
+        self._joint_move(self.robot.posture("home"), 0.0, st.pos)
+
+    def _Wait(self, st: S.Wait) -> None:
+        duration = self._positive(st.duration, Kind.TIME, "WAIT", allow_zero=True)
+        self._add(P.Hold(self.location(st.pos), duration))
+        self.motion_time += duration
+
+    # -- settings -------------------------------------------------------------------------
+    def _Speed(self, st: S.Speed) -> None:
+        self.speed = self._positive(st.value, Kind.SPEED, "SPEED")
+
+    def _Gains(self, st: S.Gains) -> None:
+        kp = float(self.constant(st.kp, None, 0, "KP"))
+        kv = 2.0 * math.sqrt(max(kp, 0.0)) if st.kv is None else \
+            float(self.constant(st.kv, None, 0, "KV"))
+        if not kp > 0:
+            raise self._error(f"KP must be more than 0, found {kp:g}", st.kp.pos)
+        if kv < 0:
+            raise self._error(f"KV must be at least 0, found {kv:g}", st.kv.pos)  # type: ignore[union-attr]
+        # A sampled loop with period T stays well behaved for sqrt(KP) T < 0.5, KV T < 1.
+        period = 1.0 / self.rate
+        if math.sqrt(kp) * period >= 0.5:
+            raise self._error(f"KP {kp:g} is too stiff for a {self.rate:g} Hz servo: keep it "
+                              f"below {(0.5 / period) ** 2:g}", st.kp.pos)
+        if kv * period >= 1.0:
+            raise self._error(f"KV {kv:g} is too high for a {self.rate:g} Hz servo: keep it "
+                              f"below {1.0 / period:g}", (st.kv or st.kp).pos)
+        self._add(P.SetGains(self.location(st.pos), kp, kv))
+
+    def _Tool(self, st: S.Tool) -> None:
+        offset = self.constant(st.offset, Kind.LENGTH, 3, "TOOL")
+        if self.position is not None and self.orientation is not None:
+            rotation = ori.matrix_from_quat(self.orientation)
+            self.position = self.position + rotation @ (offset - self.tool)
+        else:
+            self.position = None
+        self.tool = offset
+        self._add(P.SetTool(self.location(st.pos), offset))
+
+    # -- control and output ---------------------------------------------------------------
+    def _Repeat(self, st: S.Repeat) -> None:
+        count = float(self.constant(st.count, None, 0, "REPEAT"))
+        if count < 0 or count != int(count):
+            raise self._error(f"REPEAT needs a whole number of times (0 or more), found "
+                              f"{count:g}", st.count.pos)
+        for _ in range(int(count)):
+            if self._block(st.body) or self._overflow:
+                break  # the errors of one pass through the body are enough
+
+    def _Define(self, st: S.Define) -> None:
+        self._define(st.name, "procedure", st, st.pos)
+
+    def _Call(self, st: S.Call) -> None:
+        if st.name not in self.names and st.name not in self.unsure_names:
+            # A lone unknown word: a misspelt statement as likely as a misspelt procedure.
+            procedures = [n for n, b in self.names.items() if b.kind == "procedure"]
+            near = difflib.get_close_matches(st.name, procedures, n=1, cutoff=0.5)
+            if near:
+                raise self._error(f"unknown name '{st.name}' (did you mean '{near[0]}'?)",
+                                  st.pos)
+            keyword = difflib.get_close_matches(st.name.upper(), STATEMENT_WORDS, n=1,
+                                                cutoff=0.6)
+            hint = f" (did you mean {keyword[0]}?)" if keyword else ""
+            raise self._error(f"unknown statement or procedure '{st.name}'{hint}", st.pos)
+        binding = self._lookup(st.name, st.pos)
+        if binding.kind != "procedure":
+            raise self._error(f"'{st.name}' is a {binding.kind}, not a procedure to call",
+                              st.pos)
+        if st.name in self._calls:
+            chain = " -> ".join([*self._calls[self._calls.index(st.name):], st.name])
+            raise self._error(f"procedure '{st.name}' calls itself ({chain})", st.pos)
+        self._calls.append(st.name)
+        try:
+            self._block(binding.value.body)  # type: ignore[attr-defined]
+        finally:
+            self._calls.pop()
+
+    def _Print(self, st: S.Print) -> None:
+        items: list[object] = []
+        for item in st.items:
+            if isinstance(item, str):
+                items.append(item)
+                continue
+            val = self.value(item)
+            if val.shape == -1 or val.shape == 3 or val.kind is not Kind.ANGLE:
+                items.append(val.const if val.is_const else P.Deferred(val.deferred))  # type: ignore[arg-type]
+            else:  # show angles in degrees, as they are written
+                items.append(np.degrees(val.const) if val.is_const
+                             else P.Deferred(lambda ctx, f=val.deferred: np.degrees(f(ctx))))  # type: ignore[misc]
+        self._add(P.Print(self.location(st.pos), tuple(items)))
+
+    # -- compliance and obstacles: their own issue ----------------------------------------
+    def _unsupported(self, st: S.Stmt) -> None:
+        word = type(st).__name__
+        raise self._error(f"{word} statements are not available in this version of COSMOS "
+                          "yet", st.pos)
+
+    _ComplyLine = _ComplyPlane = _ComplyCircle = _ComplySphere = _Stiff = _Push = _unsupported
+    _AvoidSphere = _AvoidCylinder = _AvoidBox = _AvoidCone = _AvoidPlane = _unsupported
+    _Shift = _Forget = _unsupported
+
+    # -- kinematics -----------------------------------------------------------------------
+    def _pose_at(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Tool position and orientation at joint angles ``q`` (with the current tool)."""
+        flange = self.robot.flange_transform(q)
+        rotation = flange[:3, :3]
+        return flange[:3, 3] + rotation @ self.tool, ori.quat_from_matrix(rotation)
+
+
+Compiler._handlers = {  # type: ignore[attr-defined]
+    cls: getattr(Compiler, "_" + cls.__name__) for cls in S.Stmt.__args__  # type: ignore[attr-defined]
+    if hasattr(Compiler, "_" + cls.__name__)
+}
+
+
+def compile_program(program: S.Program, robot: ArmSpec | None = None, rate: float = 1000.0,
+                    unsure_names: frozenset[str] = frozenset()) -> P.Plan:
+    """Compile a syntax tree to a plan for ``robot`` (default: the PUMA 560) at ``rate`` [Hz].
+
+    Args:
+        program: the syntax tree (possibly the part of a program that parsed).
+        robot: the arm's parameter table.
+        rate: the servo rate [Hz].
+        unsure_names: names whose definitions had syntax errors (see :class:`Compiler`).
+
+    Raises:
+        ProgramErrors: every error found, in source order.
+    """
+    robot = robot if robot is not None else puma560_spec()
+    return Compiler(program, robot, rate, unsure_names).compile()

@@ -1,0 +1,429 @@
+"""The syntax tree of a COSMOS program: what the parser produces and the compiler reads.
+
+Every node is a frozen dataclass carrying a :class:`Pos`. Values stay as the program wrote
+them: a number keeps its unit as an upper-case word, a key of :data:`cosmos.lang.units.UNITS`
+(``"MM"``, ``"M/S"``), or ``None``; converting to SI units and checking kinds and vector
+lengths is the compiler's job.
+
+A statement's ``pos`` covers the statement's text on its line, from its first keyword to the
+end of its last part (a block's ``pos`` covers its opening line, and ``end_pos`` its END);
+an expression's ``pos`` covers the expression itself. Every ``pos`` lies on one line.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True, slots=True)
+class Pos:
+    """A span of source text; lines and columns count from 1.
+
+    Attributes:
+        line: line of the first character.
+        column: column of the first character.
+        end_line: line of the last character.
+        end_column: column just after the last character.
+    """
+
+    line: int
+    column: int
+    end_line: int
+    end_column: int
+
+
+# ---------------------------------------------------------------- expressions
+
+
+@dataclass(frozen=True, slots=True)
+class Number:
+    """A number, ``12``, ``-0.5``, ``1e-3``, with its unit as written (``"MM"``) or ``None``."""
+
+    value: float
+    unit: str | None
+    pos: Pos
+
+
+@dataclass(frozen=True, slots=True)
+class Vector:
+    """A vector ``(x, y, z)`` of any length; its unit, if any, applies to every component."""
+
+    components: tuple[Expr, ...]
+    unit: str | None
+    pos: Pos
+
+
+@dataclass(frozen=True, slots=True)
+class Name:
+    """A name defined by POINT, FRAME or LET (case-sensitive)."""
+
+    id: str
+    pos: Pos
+
+
+@dataclass(frozen=True, slots=True)
+class Here:
+    """``HERE``: the tool point's current position (a pose in ``FRAME ... = HERE``)."""
+
+    pos: Pos
+
+
+@dataclass(frozen=True, slots=True)
+class BinOp:
+    """``left op right`` with ``op`` one of ``+ - * /``."""
+
+    op: str
+    left: Expr
+    right: Expr
+    pos: Pos
+
+
+@dataclass(frozen=True, slots=True)
+class Neg:
+    """Unary minus of anything but a number literal (``-0.5`` is a :class:`Number`)."""
+
+    operand: Expr
+    pos: Pos
+
+
+# ---------------------------------------------------------------- orientations
+
+
+@dataclass(frozen=True, slots=True)
+class Rpy:
+    """``RPY (roll, pitch, yaw)``: about the fixed base axes, R = Rz(yaw) Ry(pitch) Rx(roll)."""
+
+    angles: Expr
+    pos: Pos
+
+
+@dataclass(frozen=True, slots=True)
+class Quat:
+    """``QUAT (w, x, y, z)``: a unit quaternion, normalised by the compiler."""
+
+    wxyz: Expr
+    pos: Pos
+
+
+@dataclass(frozen=True, slots=True)
+class OrientFree:
+    """``ORIENT FREE``: a position-only task, leaving the orientation to the arm."""
+
+    pos: Pos
+
+
+# ---------------------------------------------------------------- values and names
+
+
+@dataclass(frozen=True, slots=True)
+class PointDef:
+    """``POINT name = value``: a position in the base frame."""
+
+    name: str
+    value: Expr
+    pos: Pos
+
+
+@dataclass(frozen=True, slots=True)
+class FrameDef:
+    """``FRAME name = position [RPY ... | QUAT ...]``; ``FRAME name = HERE`` takes the pose."""
+
+    name: str
+    position: Expr
+    orientation: Orientation | None
+    pos: Pos
+
+
+@dataclass(frozen=True, slots=True)
+class LetDef:
+    """``LET name = value``: a number."""
+
+    name: str
+    value: Expr
+    pos: Pos
+
+
+# ---------------------------------------------------------------- motion
+
+
+@dataclass(frozen=True, slots=True)
+class MoveTo:
+    """``MOVE TO target [ORIENT ...] [VIA p, ...] [IN duration | SPEED speed]``.
+
+    Attributes:
+        target: a point or a frame.
+        orient: an explicit orientation for a point target, :class:`OrientFree`, or None.
+        duration: the time the move takes, or None.
+        speed: the Cartesian speed of the move, or None (at most one of duration and speed).
+        via: the points passed through without stopping, in order.
+    """
+
+    target: Expr
+    orient: Orientation | OrientFree | None
+    duration: Expr | None
+    speed: Expr | None
+    via: tuple[Expr, ...]
+    pos: Pos
+
+
+@dataclass(frozen=True, slots=True)
+class MoveBy:
+    """``MOVE BY offset [IN duration | SPEED speed]``: relative to the current position."""
+
+    offset: Expr
+    duration: Expr | None
+    speed: Expr | None
+    pos: Pos
+
+
+@dataclass(frozen=True, slots=True)
+class MoveJoints:
+    """``MOVE JOINTS (q1, ..., q6) [IN duration]``: a joint-space move."""
+
+    joints: Expr
+    duration: Expr | None
+    pos: Pos
+
+
+@dataclass(frozen=True, slots=True)
+class Home:
+    """``HOME``: MOVE JOINTS to the home posture."""
+
+    pos: Pos
+
+
+@dataclass(frozen=True, slots=True)
+class Wait:
+    """``WAIT duration``: hold, with the servo running."""
+
+    duration: Expr
+    pos: Pos
+
+
+# ---------------------------------------------------------------- settings
+
+
+@dataclass(frozen=True, slots=True)
+class Speed:
+    """``SPEED value``: the default Cartesian speed of MOVE."""
+
+    value: Expr
+    pos: Pos
+
+
+@dataclass(frozen=True, slots=True)
+class Gains:
+    """``GAINS KP kp [KV kv]``: operational-space gains; KV None means 2 sqrt(KP)."""
+
+    kp: Expr
+    kv: Expr | None
+    pos: Pos
+
+
+@dataclass(frozen=True, slots=True)
+class Tool:
+    """``TOOL offset``: the tool point's offset from the flange, in the flange frame."""
+
+    offset: Expr
+    pos: Pos
+
+
+# ---------------------------------------------------------------- compliance
+
+
+@dataclass(frozen=True, slots=True)
+class ComplyLine:
+    """``COMPLY IN LINE THROUGH through ALONG along``: free along the line."""
+
+    through: Expr
+    along: Expr
+    pos: Pos
+
+
+@dataclass(frozen=True, slots=True)
+class ComplyPlane:
+    """``COMPLY IN PLANE THROUGH through NORMAL normal``: free in the plane."""
+
+    through: Expr
+    normal: Expr
+    pos: Pos
+
+
+@dataclass(frozen=True, slots=True)
+class ComplyCircle:
+    """``COMPLY ON CIRCLE CENTER center NORMAL normal RADIUS radius``: free along the circle."""
+
+    center: Expr
+    normal: Expr
+    radius: Expr
+    pos: Pos
+
+
+@dataclass(frozen=True, slots=True)
+class ComplySphere:
+    """``COMPLY ON SPHERE CENTER center RADIUS radius``: free on the sphere."""
+
+    center: Expr
+    radius: Expr
+    pos: Pos
+
+
+@dataclass(frozen=True, slots=True)
+class Stiff:
+    """``STIFF``: end compliance and hold the current pose."""
+
+    pos: Pos
+
+
+@dataclass(frozen=True, slots=True)
+class Push:
+    """``PUSH force FOR duration``: an external force on the tool point."""
+
+    force: Expr
+    duration: Expr
+    pos: Pos
+
+
+# ---------------------------------------------------------------- obstacles
+
+
+@dataclass(frozen=True, slots=True)
+class AvoidSphere:
+    """``AVOID SPHERE name CENTER center RADIUS radius [MARGIN margin]``."""
+
+    name: str
+    center: Expr
+    radius: Expr
+    margin: Expr | None
+    pos: Pos
+
+
+@dataclass(frozen=True, slots=True)
+class AvoidCylinder:
+    """``AVOID CYLINDER name BASE base AXIS axis RADIUS radius LENGTH length [MARGIN m]``."""
+
+    name: str
+    base: Expr
+    axis: Expr
+    radius: Expr
+    length: Expr
+    margin: Expr | None
+    pos: Pos
+
+
+@dataclass(frozen=True, slots=True)
+class AvoidBox:
+    """``AVOID BOX name CENTER center SIZE size [RPY ... | QUAT ...] [MARGIN margin]``."""
+
+    name: str
+    center: Expr
+    size: Expr
+    orientation: Orientation | None
+    margin: Expr | None
+    pos: Pos
+
+
+@dataclass(frozen=True, slots=True)
+class AvoidCone:
+    """``AVOID CONE name APEX apex AXIS axis ANGLE angle LENGTH length [MARGIN margin]``."""
+
+    name: str
+    apex: Expr
+    axis: Expr
+    angle: Expr
+    length: Expr
+    margin: Expr | None
+    pos: Pos
+
+
+@dataclass(frozen=True, slots=True)
+class AvoidPlane:
+    """``AVOID PLANE name THROUGH through NORMAL normal [MARGIN margin]``."""
+
+    name: str
+    through: Expr
+    normal: Expr
+    margin: Expr | None
+    pos: Pos
+
+
+@dataclass(frozen=True, slots=True)
+class Shift:
+    """``SHIFT name TO position [IN duration]`` or ``SHIFT name BY offset [IN duration]``.
+
+    Exactly one of ``to`` and ``by`` is set.
+    """
+
+    name: str
+    to: Expr | None
+    by: Expr | None
+    duration: Expr | None
+    pos: Pos
+
+
+@dataclass(frozen=True, slots=True)
+class Forget:
+    """``FORGET name``: stop avoiding the obstacle."""
+
+    name: str
+    pos: Pos
+
+
+# ---------------------------------------------------------------- control and output
+
+
+@dataclass(frozen=True, slots=True)
+class Repeat:
+    """``REPEAT count`` ... ``END``; ``pos`` is the REPEAT line, ``end_pos`` the END."""
+
+    count: Expr
+    body: tuple[Stmt, ...]
+    pos: Pos
+    end_pos: Pos
+
+
+@dataclass(frozen=True, slots=True)
+class Define:
+    """``DEFINE name`` ... ``END``: a procedure; ``pos`` is the DEFINE line, ``end_pos`` the END."""
+
+    name: str
+    body: tuple[Stmt, ...]
+    pos: Pos
+    end_pos: Pos
+
+
+@dataclass(frozen=True, slots=True)
+class Call:
+    """A procedure's name alone on a line."""
+
+    name: str
+    pos: Pos
+
+
+@dataclass(frozen=True, slots=True)
+class Print:
+    """``PRINT item, ...``: each item is a string (escapes resolved) or an expression."""
+
+    items: tuple[str | Expr, ...]
+    pos: Pos
+
+
+@dataclass(frozen=True, slots=True)
+class Program:
+    """A whole program: its statements in order, and the text and file name they came from."""
+
+    statements: tuple[Stmt, ...]
+    source: str
+    file: str
+
+
+Expr = Number | Vector | Name | Here | BinOp | Neg
+Orientation = Rpy | Quat
+Stmt = (
+    PointDef | FrameDef | LetDef
+    | MoveTo | MoveBy | MoveJoints | Home | Wait
+    | Speed | Gains | Tool
+    | ComplyLine | ComplyPlane | ComplyCircle | ComplySphere | Stiff | Push
+    | AvoidSphere | AvoidCylinder | AvoidBox | AvoidCone | AvoidPlane | Shift | Forget
+    | Repeat | Define | Call | Print
+)

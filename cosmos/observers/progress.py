@@ -1,0 +1,80 @@
+"""A progress line on a terminal while a program runs, and real-time pacing.
+
+Both watch the servo loop every few ticks and look at the wall clock; neither does anything
+per tick beyond a counter, so they cost the servo next to nothing.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import TYPE_CHECKING, TextIO
+
+if TYPE_CHECKING:
+    from cosmos.servo import ServoLoop
+
+
+class Progress:
+    """Shows ``line N | t = 3.42 s | 41x real time`` on ``stream``, if it is a terminal.
+
+    Args:
+        stream: where to write (standard error); nothing is written unless it is a tty.
+        interval: wall seconds between updates.
+    """
+
+    def __init__(self, stream: TextIO, interval: float = 0.1) -> None:
+        self.stream = stream
+        self.enabled = bool(getattr(stream, "isatty", lambda: False)())
+        self.interval = interval
+        self._start_wall = time.perf_counter()
+        self._start_sim: float | None = None
+        self._next = self._start_wall + interval
+        self._shown = False
+        self._count = 0
+
+    def on_tick(self, loop: ServoLoop) -> None:
+        """Every 64 ticks, update the line if ``interval`` has passed."""
+        if not self.enabled:
+            return
+        if self._start_sim is None:
+            self._start_sim = loop.t
+        self._count += 1
+        if self._count & 63:
+            return
+        now = time.perf_counter()
+        if now < self._next:
+            return
+        self._next = now + self.interval
+        factor = (loop.t - self._start_sim) / max(now - self._start_wall, 1e-9)
+        self.stream.write(f"\r  line {loop.line:<5d} t = {loop.t:8.3f} s   "
+                          f"{factor:6.1f}x real time ")
+        self.stream.flush()
+        self._shown = True
+
+    def close(self) -> None:
+        """Clear the line."""
+        if self._shown:
+            self.stream.write("\r" + " " * 60 + "\r")
+            self.stream.flush()
+            self._shown = False
+
+
+class RealTimePacer:
+    """Keeps simulated time from running ahead of wall time (``--realtime``)."""
+
+    def __init__(self, every: int = 10) -> None:
+        self.every = every
+        self._count = 0
+        self._origin: tuple[float, float] | None = None
+
+    def on_tick(self, loop: ServoLoop) -> None:
+        """Every ``every`` ticks, sleep until the wall clock catches up with the arm."""
+        self._count += 1
+        if self._count % self.every:
+            return
+        now = time.perf_counter()
+        if self._origin is None:
+            self._origin = (now, loop.t)
+            return
+        ahead = (loop.t - self._origin[1]) - (now - self._origin[0])
+        if ahead > 0:
+            time.sleep(ahead)

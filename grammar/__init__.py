@@ -1,0 +1,1 @@
+"""The COSMOS grammar, installed as the package ``cosmos.grammar``."""

@@ -1,0 +1,238 @@
+"""Bad programs: exit status 2, the right line and column, words a user understands.
+
+Each case goes through the command line's own entry point (``cosmos check``); a few go
+through a real process too, to show that no Python traceback ever reaches the user. Runtime
+failures exit 1 with the failing statement's line and leave a complete trace.
+"""
+
+from __future__ import annotations
+
+import io
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cosmos.cli import main
+from cosmos.observers.trace import read_trace
+
+HEADER = re.compile(r"^(?P<file>[^:]+):(?P<line>\d+):(?P<col>\d+): error: (?P<message>.*)$")
+
+# (name, program, line, column, words in the message)
+CASES = [
+    ("unknown statement", "MOV TO (0.5, 0, 0.5)\n", 1, 1, "did you mean MOVE"),
+    ("unknown statement later", "WAIT 1\nWAIT 1\nHOMEE\n", 3, 1,
+     "unknown statement or procedure 'HOMEE' (did you mean HOME?)"),
+    ("missing target", "MOVE TO\n", 1, 8, "after TO"),
+    ("missing radius value", "COMPLY ON SPHERE CENTER (0.5, 0, 0.5) RADIUS\n", 1, 45, "RADIUS"),
+    ("wrong unit kind for a target", "MOVE TO (0.5, 0, 0.5) S\n", 1, 9,
+     "must be a length (units M, MM, CM), found a time (the unit S is for time)"),
+    ("wrong unit kind for a duration", "WAIT 2 MM\n", 1, 6, "WAIT must be a time"),
+    ("wrong unit kind for a speed", "SPEED 3 S\n", 1, 7, "SPEED must be a speed"),
+    ("angle where a length goes", "TOOL (0, 0, 10) DEG\n", 1, 6, "TOOL must be a length"),
+    ("unknown name with a near match", "POINT p1 = (0.5, 0, 0.5)\nMOVE TO p2\n", 2, 9,
+     "unknown name 'p2' (did you mean 'p1'?)"),
+    ("unknown name listing names", "POINT start = (0.5, 0, 0.5)\nMOVE TO xyz\n", 2, 9,
+     "unknown name 'xyz' (defined so far: start)"),
+    ("name used before it is defined", "MOVE TO p1\nPOINT p1 = (0.5, 0, 0.5)\n", 1, 9,
+     "unknown name 'p1'"),
+    ("redefinition with another kind", "POINT a = (0.5, 0, 0.5)\nLET a = 3\n", 2, 1,
+     "'a' is already a point (line 1); it cannot be redefined as a number"),
+    ("procedure defined twice", "DEFINE w\nWAIT 1\nEND\nDEFINE w\nWAIT 2\nEND\n", 4, 1,
+     "procedure 'w' is already defined at line 1"),
+    ("REPEAT without END", "REPEAT 2\n    WAIT 1\n", 1, 1, "no END"),
+    ("END without a block", "WAIT 1\nEND\n", 2, 1, "END"),
+    ("nested block left open", "REPEAT 2\nREPEAT 3\nWAIT 1\nEND\n", 1, 1, "no END"),
+    ("joint vector of five", "MOVE JOINTS (0, 45, -180, 0, 45)\n", 1, 13,
+     "MOVE JOINTS must be a vector of 6 components, found a vector of 5 components"),
+    ("joint outside its range", "MOVE JOINTS (0, 250, -180, 0, 45, 0)\n", 1, 17,
+     "joint 2 = 250.0 deg is outside its range -45 .. 225 deg"),
+    ("target out of reach", "MOVE TO (1.5, 0, 0.6)\n", 1, 1,
+     "target (1.500, 0.000, 0.600) is out of reach: its wrist centre would be"),
+    ("target on the base axis", "MOVE TO (0, 0, 0.9)\n", 1, 1,
+     "inside the arm's shoulder offset"),
+    ("relative move out of reach", "MOVE BY (0.5, 0, 0)\n", 1, 1, "beyond the arm's reach"),
+    ("line through the base axis", "MOVE TO (-0.5, 0.15, 0.6)\n", 1, 1,
+     "passes 0.013 m from the axis of joint 1"),
+    ("non-ASCII character", "MOVE TO (0.5, 0, 0.5) \u00b5\n", 1, 23, "character"),
+    ("non-ASCII name", "POINT p\u00e9 = (0.5, 0, 0.5)\n", 1, 8, "character"),
+    ("binary garbage", "\x00\x01\x02\xff\xfe", 1, 4, "not UTF-8 text: byte 0xff"),
+    ("NUL bytes", "WAIT 1\nWAIT \x00 1\n", 2, 6, "character"),
+    ("empty file", "", 1, 1, "the program has no statements"),
+    ("only comments", "# nothing here\n\n# at all\n", 1, 1, "no statements"),
+    ("zero duration", "MOVE BY (0, 0, 0.01) IN 0 S\n", 1, 25, "IN must be more than 0"),
+    ("negative speed", "SPEED -0.1\n", 1, 7, "SPEED must be more than 0"),
+    ("both IN and SPEED", "MOVE BY (0, 0, 0.01) IN 1 S SPEED 0.1\n", 1, 29,
+     "IN or SPEED, not both"),
+    ("negative wait", "WAIT -1 S\n", 1, 6, "WAIT must be at least 0"),
+    ("negative stiffness", "GAINS KP -5\n", 1, 10, "KP must be more than 0"),
+    ("too stiff for the servo", "GAINS KP 1e7\n", 1, 10, "too stiff for a 1000 Hz servo"),
+    ("negative damping", "GAINS KP 400 KV -1\n", 1, 17, "KV must be at least 0"),
+    ("frame without orientation", "FRAME f = (0.5, 0, 0.5)\n", 1, 1,
+     "a FRAME needs an orientation"),
+    ("zero quaternion", "FRAME f = (0.5, 0, 0.5) QUAT (0, 0, 0, 0)\n", 1, 30,
+     "QUAT (0, 0, 0, 0) has zero length"),
+    ("RPY of two angles", "MOVE TO (0.5, 0, 0.5) ORIENT RPY (180, 0)\n", 1, 34,
+     "RPY must be a vector of 3 components"),
+    ("fractional REPEAT", "REPEAT 2.5\nWAIT 1\nEND\n", 1, 8, "whole number of times"),
+    ("negative REPEAT", "REPEAT -1\nWAIT 1\nEND\n", 1, 8, "whole number of times"),
+    ("LET of a vector", "LET n = (1, 2, 3)\n", 1, 9, "LET defines a number"),
+    ("POINT of a number", "POINT p = 5\n", 1, 11, "a POINT must be a vector of 3 components"),
+    ("adding a number to a point", "POINT p = (0.5, 0, 0.5) + 2\n", 1, 11,
+     "cannot add a number to a vector of 3 components"),
+    ("product of two vectors", "POINT p = (1, 2, 3) * (1, 2, 3)\n", 1, 11,
+     "cannot multiply two vectors"),
+    ("division by zero", "POINT p = (1, 2, 3) / 0\n", 1, 23, "division by zero"),
+    ("mixed kinds in a vector", "POINT p = (1 M, 2 DEG, 0)\n", 1, 11, "of one kind"),
+    ("unit on a component and the vector", "POINT p = (0, 0, -50 MM) MM\n", 1, 18,
+     "the vector's unit MM applies to every component"),
+    ("time vector as a target", "LET a = 3 S\nMOVE TO (a, 0, 0)\n", 2, 9, "must be a length"),
+    ("misspelt procedure", "DEFINE wiggle\nWAIT 1\nEND\nwigle\n", 4, 1,
+     "unknown name 'wigle' (did you mean 'wiggle'?)"),
+    ("recursive procedure", "DEFINE loop\nloop\nEND\nloop\n", 2, 1,
+     "procedure 'loop' calls itself (loop -> loop)"),
+    ("calling a point", "POINT p = (0.5, 0, 0.5)\np\n", 2, 1, "'p' is a point, not a procedure"),
+    ("a procedure as a target", "DEFINE w\nWAIT 1\nEND\nMOVE TO w\n", 4, 9,
+     "'w' is a procedure, not a value"),
+    ("relative move from HERE", "MOVE BY HERE\n", 1, 9, "must be known before the program"),
+    ("unterminated string", "PRINT \"at\n", 1, 7, "string"),
+    ("keyword as a name", "POINT move = (0.5, 0, 0.5)\n", 1, 7, "move"),
+    ("missing parenthesis", "MOVE TO (0.5, 0, 0.5\n", 1, 21, ")"),
+    ("stray character", "MOVE TO @\n", 1, 9, "'@'"),
+    ("unknown unit", "WAIT 5 KG\n", 1, 8, "KG"),
+]
+
+
+def check(source: str | bytes, tmp_path: Path, name: str = "bad.cos") -> tuple[int, str]:
+    path = tmp_path / name
+    path.write_bytes(source.encode("utf-8") if isinstance(source, str) else source)
+    out, err = io.StringIO(), io.StringIO()
+    status = main(["check", str(path)], stdout=out, stderr=err)
+    return status, err.getvalue()
+
+
+@pytest.mark.parametrize("name, source, line, column, words", CASES,
+                         ids=[c[0] for c in CASES])
+def test_bad_program_is_reported_at_its_line_and_column(tmp_path, name, source, line, column,
+                                                        words):
+    data = source.encode("latin-1") if name == "binary garbage" else source
+    status, err = check(data, tmp_path)
+    assert status == 2, err
+    first = err.splitlines()[0]
+    match = HEADER.match(first)
+    assert match, first
+    assert (int(match["line"]), int(match["col"])) == (line, column), first
+    assert words in match["message"], first
+    assert "Traceback" not in err
+
+
+def test_corpus_is_large_enough():
+    assert len(CASES) >= 40
+
+
+def test_the_caret_points_at_the_offending_text(tmp_path):
+    _, err = check("POINT p1 = (0.5, 0, 0.5)\nMOVE TO p2 IN 2 S\n", tmp_path)
+    lines = err.splitlines()
+    assert lines[1] == "    MOVE TO p2 IN 2 S"
+    assert lines[2] == "            ^^"
+
+
+def test_every_error_in_a_program_is_reported_in_one_pass(tmp_path):
+    source = "\n".join([
+        "POINT a = (0.5, 0, 0.5)",
+        "MOVE TO b",                       # 2: unknown name
+        "WAIT 1",
+        "MOVE JOINTS (0, 0, 0, 0, 0)",     # 4: five joints
+        "MOVE TO (0.5, 0, 0.5) S",         # 5: wrong unit
+        "FRBME f = a",                     # 6: unknown statement
+        "MOVE TO a",
+    ]) + "\n"
+    status, err = check(source, tmp_path)
+    assert status == 2
+    headers = [HEADER.match(line) for line in err.splitlines()]
+    found = [(int(h["line"]), int(h["col"])) for h in headers if h]
+    assert found == [(2, 9), (4, 13), (5, 9), (6, 1)]
+    assert err.rstrip().endswith("4 errors")
+
+
+def test_a_mistake_at_the_end_of_a_100_000_line_file(tmp_path):
+    body = "MOVE BY (0, 0.001, 0) IN 0.1 S\nMOVE BY (0, -0.001, 0) IN 0.1 S\n" * 49_999
+    source = body + "WAIT 1\nMOVE TO (0.5, 0, 0.5) N\n"
+    assert source.count("\n") == 100_000
+    status, err = check(source, tmp_path)
+    assert status == 2
+    assert err.startswith("bad.cos:100000:9: error: the target of MOVE TO must be a length") \
+        or HEADER.match(err.splitlines()[0])["line"] == "100000"
+
+
+def test_deeply_nested_parentheses_are_an_error_not_a_crash(tmp_path):
+    status, err = check("LET n = " + "(" * 3000 + "1" + ")" * 3000 + "\nWAIT n\n", tmp_path)
+    assert status in (0, 2)
+    assert "Traceback" not in err and "RecursionError" not in err
+
+
+def test_no_traceback_from_the_real_command(tmp_path):
+    for name, source, *_ in CASES[::7]:
+        path = tmp_path / "bad.cos"
+        path.write_text(source, encoding="utf-8")
+        result = subprocess.run([sys.executable, "-m", "cosmos", "check", str(path)],
+                                capture_output=True, text=True, cwd=tmp_path, timeout=60)
+        assert result.returncode == 2, name
+        assert "Traceback" not in result.stderr and HEADER.match(result.stderr.splitlines()[0])
+
+
+def test_command_line_mistakes_exit_2(tmp_path):
+    err = io.StringIO()
+    with pytest.raises(SystemExit) as info:
+        main(["run"], stderr=err)
+    assert info.value.code == 2
+    assert main(["check", str(tmp_path / "missing.cos")], stderr=err) == 2
+    assert "cannot read" in err.getvalue()
+
+
+# -- run-time failures ---------------------------------------------------------------------
+
+
+def run(source: str, tmp_path: Path) -> tuple[int, str, dict]:
+    path = tmp_path / "prog.cos"
+    path.write_text(source, encoding="utf-8")
+    trace = tmp_path / "trace.csv"
+    out, err = io.StringIO(), io.StringIO()
+    status = main(["run", str(path), "--trace", str(trace)], stdout=out, stderr=err)
+    return status, err.getvalue(), read_trace(trace)
+
+
+RUNTIME = re.compile(r"^.*prog\.cos:(?P<line>\d+):(?P<col>\d+): runtime error: (?P<message>.*)$")
+
+
+def test_unreachable_here_relative_target_fails_at_its_line(tmp_path):
+    status, err, trace = run("WAIT 0.2 S\nMOVE BY (0, 0, 0.05) IN 0.5 S\n"
+                             "MOVE TO HERE + (0.6, 0, 0)\nWAIT 1\n", tmp_path)
+    assert status == 1
+    match = RUNTIME.match(err.splitlines()[0])
+    assert match and match["line"] == "3"
+    assert "out of reach" in match["message"]
+    # The trace holds every tick up to the failure, then stops: nothing of line 4.
+    assert trace["line"][-1] == 3 or trace["line"][-1] == 2
+    assert 4 not in trace["line"]
+    assert np.allclose(np.diff(trace["t"]), 1e-3)
+    assert trace["t"][-1] == pytest.approx(0.7, abs=0.05)
+
+
+def test_move_that_cannot_complete_fails_with_the_reason(tmp_path):
+    # From home, this orientation drives joint 4 into its stop: the move cannot finish.
+    status, err, trace = run("WAIT 0.1 S\nMOVE TO (0.55, 0.10, 0.40) ORIENT RPY (180, 0, 0)\n"
+                             "PRINT \"never\"\n", tmp_path)
+    assert status == 1
+    match = RUNTIME.match(err.splitlines()[0])
+    assert match and match["line"] == "2"
+    assert "the move did not complete" in match["message"]
+    assert "joint 4" in match["message"] and "at its limit" in match["message"]
+    assert set(np.unique(trace["line"])) == {1, 2}
+    # The trace is complete: one row per tick, the last within the move's time allowance.
+    assert np.allclose(np.diff(trace["t"]), 1e-3)
+    rows = trace["line"] == 2
+    assert rows.sum() > 5000  # the move's duration and the 5 s of settling
