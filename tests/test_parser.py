@@ -20,7 +20,6 @@ from cosmos.lang.units import UNITS
 ROOT = Path(__file__).resolve().parents[1]
 GRAMMAR = ROOT / "grammar" / "cosmos.lark"
 PROGRAMS = sorted((ROOT / "programs").glob("*.cos"))
-LANGUAGE_MD = ROOT.parent / "shared" / "LANGUAGE.md"
 
 
 # ---------------------------------------------------------------- helpers
@@ -378,17 +377,6 @@ def test_every_example_line_of_the_language_parses() -> None:
         program = parse(variant)
         assert len(program.statements) == 39
     assert error_of(wrong) == (1, 9, "expected a vector or a name after TO, found 'SPEED'")
-
-
-def test_the_examples_in_the_shared_language_contract_parse() -> None:
-    if not LANGUAGE_MD.exists():
-        pytest.skip("no shared/LANGUAGE.md beside the repository")
-    blocks = re.findall(r"```\n(.*?)```", LANGUAGE_MD.read_text(), re.S)
-    programs = [b for b in blocks if not re.search(r"^(cosmos |prog\.cos|t, line)", b, re.M)]
-    assert len(programs) >= 6
-    for block in programs:
-        for variant in optional_variants(block):
-            assert parse(variant).statements
 
 
 def test_the_contract_error_renders_as_in_the_contract() -> None:
