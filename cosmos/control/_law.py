@@ -332,3 +332,58 @@ def joint_law(A, b_minus_g, q, dq, joints, kp, kv, tau):
         for k in range(n):
             s += A[i, k] * u[k]
         tau[i] = s
+
+
+# -- one call per tick ---------------------------------------------------------------------
+# Calling a compiled kernel costs about 0.1-0.2 us per argument here, as much as the
+# arithmetic of a tick; so a tick of the exact EEDPs and the law is one call. (One flat
+# buffer with views taken inside the kernel would save the arguments, but the views' loops
+# ran 40 % slower than loops over separate arrays.)
+
+#: Indices into the workspace's ``params``.
+MAX_INERTIA, NULL_KV, STATUS = 0, 1, 2
+
+
+class Workspace:
+    """The arrays a tick reads and writes, allocated once.
+
+    Attributes:
+        Lambda, Jbar, mu, p: the EEDPs, (6, 6), (n, 6), (6,), (6,).
+        state: ``[e(6), de(6), F_m(6), F(6), x_dot(6)]``.
+        tau: the commanded torques (n,).
+        posture, posture_kp: the null-space posture (n,) and its stiffness per joint (n,).
+        gains: ``[K_p | K_v]`` (6, 12).
+        scale: the coordinate scale of the inertia cap (6,).
+        params: ``[max_inertia, null_kv, status]``.
+    """
+
+    def __init__(self, n: int) -> None:
+        self.Lambda = np.zeros((6, 6))
+        self.Jbar = np.zeros((n, 6))
+        self.mu = np.zeros(6)
+        self.p = np.zeros(6)
+        self.state = np.zeros(30)
+        self.tau = np.zeros(n)
+        self.posture = np.zeros(n)
+        self.posture_kp = np.zeros(n)
+        self.gains = np.zeros((6, 12))
+        self.scale = np.ones(6)
+        self.params = np.zeros(3)
+
+
+@numba.njit(cache=True, nogil=True)
+def exact_tick(A, b_minus_g, g_hold, J, h, position, R, q, dq, sp, m, scale, params, Lam,
+               Jbar, mu, p, gains, posture, posture_kp, state, tau):
+    """One tick of the exact EEDPs and the law, in one call; returns the EEDPs' status.
+
+    The arguments are those of :func:`end_effector_dynamics` and :func:`operational_law`,
+    with ``params = [max_inertia, null_kv, status]``.
+    """
+    status = end_effector_dynamics(A, b_minus_g, g_hold, J, h, m, scale, params[MAX_INERTIA],
+                                   Lam, Jbar, mu, p)
+    params[STATUS] = status
+    if status != NOT_POSITIVE:
+        operational_law(A, b_minus_g, J, h, position, R, q, dq, sp, gains, m, posture,
+                        posture_kp, params[NULL_KV], status == CAPPED, Lam, Jbar, mu, p, state,
+                        tau)
+    return status

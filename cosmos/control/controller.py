@@ -64,20 +64,26 @@ class OperationalSpaceController:
                  null_kv: float = 20.0, max_inertia: float = 200.0,
                  orientation_length: float = 0.1) -> None:
         self.robot = robot.copy()
-        self.eedp = ExactEEDP(self.robot, _checks.positive("max_inertia", max_inertia),
-                              _checks.positive("orientation_length", orientation_length))
         n = self.robot.nv
+        self._ws = _law.Workspace(n)
+        self.eedp = ExactEEDP(self.robot, _checks.positive("max_inertia", max_inertia),
+                              _checks.positive("orientation_length", orientation_length),
+                              self._ws)
         wrist = np.zeros(n)
         wrist[3:] = 1.0  # a spherical wrist: the joints after the third
-        self._posture_kp = _checks.positive("null_kp", null_kp, allow_zero=True) * wrist
-        self._null_kv = _checks.positive("null_kv", null_kv, allow_zero=True)
-        self.posture = self.robot.posture("home")
-        self.tau = np.zeros(n)
-        self._state = np.zeros(30)
-        self.error = self._state[0:6]
-        self.error_rate = self._state[6:12]
-        self.tool_velocity = self._state[24:30]
+        self._ws.posture_kp[:] = _checks.positive("null_kp", null_kp, allow_zero=True) * wrist
+        self._ws.params[_law.NULL_KV] = _checks.positive("null_kv", null_kv, allow_zero=True)
+        self._ws.posture[:] = self.robot.posture("home")
+        self.tau = self._ws.tau
+        self.error = self._ws.state[0:6]
+        self.error_rate = self._ws.state[6:12]
+        self.tool_velocity = self._ws.state[24:30]
         self.set_gains(gains if gains is not None else Gains())
+
+    @property
+    def posture(self) -> np.ndarray:
+        """The posture (n,) [rad] held in the null space of a redundant task."""
+        return self._ws.posture
 
     def set_tool(self, offset_flange: npt.ArrayLike) -> None:
         """Control the point ``offset_flange`` (3,) [m] of the flange frame from now on."""
@@ -85,12 +91,12 @@ class OperationalSpaceController:
 
     def set_posture(self, q_rest: npt.ArrayLike) -> None:
         """Posture ``q_rest`` (n,) [rad] held in the null space of a redundant task."""
-        self.posture = self.robot.check_configuration(q_rest, "posture")
+        self._ws.posture[:] = self.robot.check_configuration(q_rest, "posture")
 
     def set_gains(self, gains: Gains) -> None:
         """Use ``gains`` from the next tick on."""
         self.gains = gains
-        self._gain_matrix = np.ascontiguousarray(np.hstack([gains.kp, gains.kv]))
+        self._ws.gains[:] = np.hstack([gains.kp, gains.kv])
 
     def command(self, q: np.ndarray, dq: np.ndarray, setpoint: SetPoint,
                 mode: TaskMode = TaskMode.POSE) -> np.ndarray:
@@ -106,10 +112,11 @@ class OperationalSpaceController:
                            self.gains.joint_kp, self.gains.joint_kv, self.tau)
             return self.tau
         m = 6 if mode is TaskMode.POSE else 3
-        eedp.update(q, dq, m)
-        _law.operational_law(
-            eedp.A, eedp.b_minus_g, eedp.J, eedp.h, eedp.position, eedp.rotation, q, dq,
-            setpoint.cartesian, self._gain_matrix, m, self.posture, self._posture_kp,
-            self._null_kv, eedp.capped,
-            eedp._Lambda, eedp._Jbar, eedp._mu, eedp._p, self._state, self.tau)
+        eedp.kinematics(q, dq)
+        ws = self._ws
+        status = _law.exact_tick(eedp.A, eedp.b_minus_g, eedp.gravity_torque, eedp.J, eedp.h,
+                                 eedp.position, eedp.rotation, q, dq, setpoint.cartesian, m,
+                                 ws.scale, ws.params, ws.Lambda, ws.Jbar, ws.mu, ws.p, ws.gains,
+                                 ws.posture, ws.posture_kp, ws.state, ws.tau)
+        eedp.settle(status, m, q)
         return self.tau

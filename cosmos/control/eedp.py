@@ -65,6 +65,8 @@ class ExactEEDP:
             in scaled units.
         orientation_length: the length :math:`L` [m] that scales angular coordinates so that
             rotational inertias [kg m^2] compare with masses [kg].
+        workspace: the buffer the EEDPs are written to (shared with a controller); default:
+            a new one.
 
     Attributes (valid after :meth:`update`; base frame, SI units):
         A: joint-space kinetic energy matrix (n, n) [kg m^2, kg m, kg].
@@ -78,14 +80,17 @@ class ExactEEDP:
     """
 
     def __init__(self, robot: Robot, max_inertia: float = 200.0,
-                 orientation_length: float = 0.1) -> None:
+                 orientation_length: float = 0.1, workspace: _law.Workspace | None = None) -> None:
         self.robot = robot
         self.model = robot.model
         self.data = self.model.createData()
         self.frame = robot.tool_frame
-        self.max_inertia = float(max_inertia)
         n = self.model.nv
-        self.scale = np.array([1.0, 1.0, 1.0] + [float(orientation_length)] * 3)
+        self.workspace = workspace if workspace is not None else _law.Workspace(n)
+        self.workspace.params[_law.MAX_INERTIA] = float(max_inertia)
+        self.workspace.scale[:] = [1.0, 1.0, 1.0] + [float(orientation_length)] * 3
+        self.max_inertia = float(max_inertia)
+        self.scale = self.workspace.scale
         # Views into Pinocchio's data: refreshed in place by every computeAllTerms.
         self.A = self.data.M
         self.b_minus_g = self.data.nle
@@ -96,10 +101,10 @@ class ExactEEDP:
         placement = self.data.oMf[self.frame]
         self.position = placement.translation
         self.rotation = placement.rotation
-        self._Lambda = np.zeros((6, 6))
-        self._Jbar = np.zeros((n, 6))
-        self._mu = np.zeros(6)
-        self._p = np.zeros(6)
+        self._Lambda = self.workspace.Lambda
+        self._Jbar = self.workspace.Jbar
+        self._mu = self.workspace.mu
+        self._p = self.workspace.p
         self.m = 6
         self.capped = False
 
@@ -139,11 +144,20 @@ class ExactEEDP:
                 definite (a broken model or a non-finite state).
         """
         self.kinematics(q, dq)
-        self.m = m
         status = _law.end_effector_dynamics(
             self.A, self.b_minus_g, self.gravity_torque, self.J, self.h, m, self.scale,
             self.max_inertia, self._Lambda, self._Jbar, self._mu, self._p)
+        self.settle(status, m, q)
+
+    def settle(self, status: int, m: int, q: np.ndarray) -> None:
+        """Take the status of a kernel that computed the EEDPs for ``m`` coordinates at ``q``.
+
+        Raises:
+            SimulationError: if the joint-space kinetic energy matrix was not positive
+                definite (a broken model or a non-finite state).
+        """
         if status == _law.NOT_POSITIVE:
             raise SimulationError(f"the joint-space mass matrix is not positive definite at "
                                   f"q = {np.asarray(q).tolist()}")
+        self.m = m
         self.capped = status == _law.CAPPED
