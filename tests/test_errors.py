@@ -230,7 +230,7 @@ def test_move_that_cannot_complete_fails_with_the_reason(tmp_path):
     match = RUNTIME.match(err.splitlines()[0])
     assert match and match["line"] == "2"
     assert "the move did not complete" in match["message"]
-    assert "joint 4" in match["message"] and "at its limit" in match["message"]
+    assert "joint 4" in match["message"] and "against its limit of 170 deg" in match["message"]
     assert set(np.unique(trace["line"])) == {1, 2}
     # The trace is complete: one row per tick, the last within the move's time allowance.
     assert np.allclose(np.diff(trace["t"]), 1e-3)

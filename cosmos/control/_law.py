@@ -18,48 +18,14 @@ import math
 import numba
 import numpy as np
 
+from cosmos.control import _avoid, geometry
+from cosmos.control._linalg import capped_inverse, cholesky, cholesky_solve
+
 #: Status codes returned by :func:`end_effector_dynamics`.
 REGULAR = 0  # the exact inverse of J A^-1 J^T was used
 CAPPED = 1  # near a singularity: some effective inertia was capped
 NOT_POSITIVE = -1  # A is not positive definite (the model or the state is broken)
 
-
-
-@numba.njit(cache=True, nogil=True)
-def _cholesky(M, m, L):
-    """Lower Cholesky factor of the leading m x m block of M into L; False if not positive."""
-    for j in range(m):
-        s = M[j, j]
-        for k in range(j):
-            s -= L[j, k] * L[j, k]
-        if not s > 0.0:
-            return False
-        d = math.sqrt(s)
-        L[j, j] = d
-        for i in range(j + 1, m):
-            s = M[i, j]
-            for k in range(j):
-                s -= L[i, k] * L[j, k]
-            L[i, j] = s / d
-        for i in range(j):
-            L[i, j] = 0.0
-    return True
-
-
-@numba.njit(cache=True, nogil=True)
-def _cholesky_solve(L, n, B, ncols, X):
-    """Solve (L L^T) X = B for the first ncols columns of B (n x ncols) into X."""
-    for c in range(ncols):
-        for i in range(n):
-            s = B[i, c]
-            for k in range(i):
-                s -= L[i, k] * X[k, c]
-            X[i, c] = s / L[i, i]
-        for i in range(n - 1, -1, -1):
-            s = X[i, c]
-            for k in range(i + 1, n):
-                s -= L[k, i] * X[k, c]
-            X[i, c] = s / L[i, i]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -88,12 +54,12 @@ def end_effector_dynamics(A, b_minus_g, g_hold, J, h, m, scale, max_inertia,
     LA = np.empty((n, n))
     X = np.empty((n, m))  # A^-1 J^T
     B = np.empty((n, m))
-    if not _cholesky(A, n, LA):
+    if not cholesky(A, n, LA):
         return NOT_POSITIVE
     for i in range(n):
         for c in range(m):
             B[i, c] = J[c, i]
-    _cholesky_solve(LA, n, B, m, X)
+    cholesky_solve(LA, n, B, m, X)
     # Scaled inverse task inertia  S J A^-1 J^T S, eq. (20)/(45) before inversion.
     S = np.empty((m, m))
     for i in range(m):
@@ -102,37 +68,7 @@ def end_effector_dynamics(A, b_minus_g, g_hold, J, h, m, scale, max_inertia,
             for k in range(n):
                 s += J[i, k] * X[k, j]
             S[i, j] = s * scale[i] * scale[j]
-    status = REGULAR
-    LS = np.empty((m, m))
-    ok = _cholesky(S, m, LS)
-    if ok:
-        # Invert through the factor: Lam~ = LS^-T LS^-1; written into Lam, then checked.
-        _cholesky_solve(LS, m, np.eye(m), m, Lam)
-        # Bound the largest eigenvalue by the Frobenius norm and by Gershgorin's row sums.
-        frobenius = 0.0
-        rows = 0.0
-        for i in range(m):
-            row = 0.0
-            for j in range(m):
-                frobenius += Lam[i, j] * Lam[i, j]
-                row += abs(Lam[i, j])
-            rows = max(rows, row)
-        bound = min(math.sqrt(frobenius), rows)
-        ok = bound <= max_inertia  # then no eigenvalue exceeds the cap: the inverse is exact
-    if not ok:
-        sigma, V = np.linalg.eigh(S)
-        for i in range(m):
-            if sigma[i] < 1.0 / max_inertia:
-                status = CAPPED
-            inertia = 1.0 / max(sigma[i], 1.0 / max_inertia)
-            for j in range(m):
-                V[j, i] *= math.sqrt(inertia)
-        for i in range(m):
-            for j in range(m):
-                s = 0.0
-                for k in range(m):
-                    s += V[i, k] * V[j, k]
-                Lam[i, j] = s
+    status = CAPPED if capped_inverse(S, m, max_inertia, Lam) else REGULAR
     for i in range(m):
         for j in range(m):
             Lam[i, j] *= scale[i] * scale[j]
@@ -215,7 +151,7 @@ def _orientation_error(qc, sp, out):
 
 @numba.njit(cache=True, nogil=True)
 def operational_law(A, b_minus_g, J, h, position, R, q, dq, sp, gains, m, posture, posture_kp,
-                    null_kv, capped, Lam, Jbar, mu, p, state, tau):
+                    null_kv, capped, Lam, Jbar, mu, p, state, tau, constraint, free_kv, a_max):
     r"""Joint torques of the decoupling law: Figure 1, eqs. (17), (16), and section 13.
 
     Args:
@@ -238,8 +174,16 @@ def operational_law(A, b_minus_g, J, h, position, R, q, dq, sp, gains, m, postur
         Jbar: :math:`\bar J`.
         mu: :math:`\mu`.
         p: :math:`p`.
-        state: output (30,): ``[e(6), de(6), F_m(6), F(6), x_dot(6)]``, and scratch.
+        state: output (33,): ``[e(6), de(6), F_m(6), F(6), x_dot(6), x_d(3)]``, ``x_d``
+            the position set-point in effect (the constraint's nearest point when complying).
         tau: output torques (n,).
+        constraint: a compliance constraint row (:mod:`cosmos.control.geometry`); kind 0
+            for none. With one, the position set-point is the constraint's nearest point to
+            the tool, and the selection acts on :math:`F_m`: its normal directions are servoed
+            (with the curvature's acceleration as feed-forward), its tangent ones only damped.
+        free_kv: the damping [1/s] of the tangent (free) directions.
+        a_max: the largest linear :math:`F_m` [m/s^2] (0 for no bound): with obstacles about,
+            the goal's attraction is bounded, so that the repulsion always wins near them.
     """
     n = A.shape[0]
     e = state[0:6]
@@ -247,14 +191,23 @@ def operational_law(A, b_minus_g, J, h, position, R, q, dq, sp, gains, m, postur
     F_m = state[12:18]
     F = state[18:24]
     xdot = state[24:30]
+    x_d = state[30:33]
     for i in range(6):
         s = 0.0
         for k in range(n):
             s += J[i, k] * dq[k]
         xdot[i] = s  # eq. (3)
+    complying = constraint[0] != 0.0
+    projector = np.empty((3, 3))
+    curvature = np.empty(3)
+    if complying:
+        geometry.constrain(constraint, position, xdot, x_d, projector, curvature)
+    else:
+        for i in range(3):
+            x_d[i] = sp[i]
     for i in range(3):
-        e[i] = position[i] - sp[i]
-        de[i] = xdot[i] - sp[7 + i]
+        e[i] = position[i] - x_d[i]
+        de[i] = xdot[i] - (0.0 if complying else sp[7 + i])
     if m == 6:
         qc = np.empty(4)
         _quat_from_matrix(R, qc)
@@ -267,10 +220,26 @@ def operational_law(A, b_minus_g, J, h, position, R, q, dq, sp, gains, m, postur
             de[i] = 0.0
     # Figure 1: F_m = a_d - K_p e - K_v de
     for i in range(m):
-        s = sp[13 + i]
+        s = sp[13 + i] if not (complying and i < 3) else curvature[i]
         for k in range(6):
             s -= gains[i, k] * e[k] + gains[i, 6 + k] * de[k]
         F_m[i] = s
+    if complying:
+        # The selection on F_m: Omega_n F_m in the normal directions, damping in the free ones.
+        stiff = np.empty(3)
+        for i in range(3):
+            stiff[i] = F_m[i]
+        for i in range(3):
+            s = 0.0
+            for k in range(3):
+                free = (1.0 if i == k else 0.0) - projector[i, k]
+                s += projector[i, k] * stiff[k] - free_kv * free * xdot[k]
+            F_m[i] = s
+    if a_max > 0.0:
+        size = math.sqrt(F_m[0] * F_m[0] + F_m[1] * F_m[1] + F_m[2] * F_m[2])
+        if size > a_max:
+            for i in range(3):
+                F_m[i] *= a_max / size
     # eq. (17): F = Lambda F_m + mu - p
     for i in range(m):
         s = mu[i] - p[i]
@@ -341,7 +310,7 @@ def joint_law(A, b_minus_g, q, dq, joints, kp, kv, tau):
 # ran 40 % slower than loops over separate arrays.)
 
 #: Indices into the workspace's ``params``.
-MAX_INERTIA, NULL_KV, STATUS = 0, 1, 2
+MAX_INERTIA, NULL_KV, STATUS, FREE_KV, A_MAX, LIMIT_ETA, LIMIT_RANGE = range(7)
 
 
 class Workspace:
@@ -349,12 +318,14 @@ class Workspace:
 
     Attributes:
         Lambda, Jbar, mu, p: the EEDPs, (6, 6), (n, 6), (6,), (6,).
-        state: ``[e(6), de(6), F_m(6), F(6), x_dot(6)]``.
+        state: ``[e(6), de(6), F_m(6), F(6), x_dot(6), x_d(3)]``.
         tau: the commanded torques (n,).
         posture, posture_kp: the null-space posture (n,) and its stiffness per joint (n,).
         gains: ``[K_p | K_v]`` (6, 12).
         scale: the coordinate scale of the inertia cap (6,).
-        params: ``[max_inertia, null_kv, status]``.
+        params: ``[max_inertia, null_kv, status, free_kv, a_max, limit_eta, limit_range]``.
+        constraint: the compliance constraint row (zeros: none).
+        limits: the joint limits (2, n) [rad], lower then upper.
     """
 
     def __init__(self, n: int) -> None:
@@ -362,22 +333,25 @@ class Workspace:
         self.Jbar = np.zeros((n, 6))
         self.mu = np.zeros(6)
         self.p = np.zeros(6)
-        self.state = np.zeros(30)
+        self.state = np.zeros(33)
         self.tau = np.zeros(n)
         self.posture = np.zeros(n)
         self.posture_kp = np.zeros(n)
         self.gains = np.zeros((6, 12))
         self.scale = np.ones(6)
-        self.params = np.zeros(3)
+        self.params = np.zeros(7)
+        self.constraint = np.zeros(geometry.CONSTRAINT_ROW)
+        self.limits = np.zeros((2, n))
 
 
 @numba.njit(cache=True, nogil=True)
 def exact_tick(A, b_minus_g, g_hold, J, h, position, R, q, dq, sp, m, scale, params, Lam,
-               Jbar, mu, p, gains, posture, posture_kp, state, tau):
-    """One tick of the exact EEDPs and the law, in one call; returns the EEDPs' status.
+               Jbar, mu, p, gains, posture, posture_kp, state, tau, constraint, limits):
+    """One tick of the exact EEDPs, the law and the joint limits' potential, in one call.
 
-    The arguments are those of :func:`end_effector_dynamics` and :func:`operational_law`,
-    with ``params = [max_inertia, null_kv, status]``.
+    The arguments are those of :func:`end_effector_dynamics`, :func:`operational_law` and
+    :func:`cosmos.control._avoid.joint_limits`, with ``params`` as in :class:`Workspace`.
+    Returns the EEDPs' status.
     """
     status = end_effector_dynamics(A, b_minus_g, g_hold, J, h, m, scale, params[MAX_INERTIA],
                                    Lam, Jbar, mu, p)
@@ -385,5 +359,6 @@ def exact_tick(A, b_minus_g, g_hold, J, h, position, R, q, dq, sp, m, scale, par
     if status != NOT_POSITIVE:
         operational_law(A, b_minus_g, J, h, position, R, q, dq, sp, gains, m, posture,
                         posture_kp, params[NULL_KV], status == CAPPED, Lam, Jbar, mu, p, state,
-                        tau)
+                        tau, constraint, params[FREE_KV], params[A_MAX])
+        _avoid.joint_limits(q, limits, A, params[LIMIT_ETA], params[LIMIT_RANGE], tau)
     return status

@@ -25,16 +25,29 @@ vanishes, so it is not computed.
 
 Joint-space tasks (set-up postures) use the computed-torque law
 :math:`\Gamma = A(\ddot q_d - K_p (q - q_d) - K_v(\dot q - \dot q_d)) + b - g`.
+
+Compliance (section 15): with a constraint set (a line, a plane, a circle or a sphere), the
+position set-point is the constraint's point nearest to the tool at every tick, and a
+selection acts on :math:`F_m` inside :math:`\Lambda F_m + \mu - p`: the directions normal to
+the constraint are servoed (with the acceleration that keeps the tool on a curved constraint
+as feed-forward), the tangent ones only lightly damped. The orientation stays servoed.
+
+Obstacles (section 14) and joint limits add the repulsion of their potential fields
+(:mod:`cosmos.control._avoid`); while obstacles are about, the linear part of :math:`F_m` (the
+goal's attraction) is bounded, so that near an obstacle the repulsion wins.
 """
 
 from __future__ import annotations
 
 import numpy as np
 import numpy.typing as npt
+import pinocchio as pin
 
 from cosmos import _checks
-from cosmos.control import _law
+from cosmos.control import _avoid, _law
+from cosmos.control import geometry as G
 from cosmos.control.eedp import ExactEEDP
+from cosmos.control.obstacles import ObstacleField
 from cosmos.control.setpoint import Gains, SetPoint, TaskMode
 from cosmos.robot import Robot
 
@@ -51,6 +64,12 @@ class OperationalSpaceController:
         null_kv: joint damping in the null space and at singularities [1/s].
         max_inertia: cap on the task inertia near singularities [kg] (scaled units).
         orientation_length: length [m] that scales rotations against translations.
+        free_kv: damping of the free directions of a compliance [1/s].
+        eta: gain of the obstacles' potential [m^3/s^2].
+        attraction: bound on the goal's linear acceleration command while obstacles are
+            about [m/s^2].
+        limit_eta: gain of the joint limits' potential [rad^3/s^2].
+        limit_range: distance from a joint limit at which its potential starts [rad].
 
     Attributes:
         eedp: the end-effector dynamic parameters of the last tick (:class:`ExactEEDP`).
@@ -58,11 +77,19 @@ class OperationalSpaceController:
         error: the last Cartesian error ``(x - x_d, dtheta)`` (6,) [m, rad].
         error_rate: the last error rate (6,) [m/s, rad/s].
         tool_velocity: the last tool twist ``(v, omega)`` (6,) [m/s, rad/s].
+        target: the position set-point in effect at the last tick (3,) [m] (on a compliance
+            constraint, its point nearest to the tool).
+        obstacles: the obstacles avoided (:class:`ObstacleField`).
+        clearance: the smallest distance [m] between a link and an obstacle at the last tick
+            (NaN when there is no obstacle).
+        clearances: each link's clearance to each obstacle (links, obstacles) [m].
     """
 
     def __init__(self, robot: Robot, gains: Gains | None = None, *, null_kp: float = 100.0,
                  null_kv: float = 20.0, max_inertia: float = 200.0,
-                 orientation_length: float = 0.1) -> None:
+                 orientation_length: float = 0.1, free_kv: float = 5.0, eta: float = 2e-4,
+                 attraction: float = 10.0, limit_eta: float = 0.008,
+                 limit_range: float = 0.0873) -> None:
         self.robot = robot.copy()
         n = self.robot.nv
         self._ws = _law.Workspace(n)
@@ -74,11 +101,62 @@ class OperationalSpaceController:
         self._ws.posture_kp[:] = _checks.positive("null_kp", null_kp, allow_zero=True) * wrist
         self._ws.params[_law.NULL_KV] = _checks.positive("null_kv", null_kv, allow_zero=True)
         self._ws.posture[:] = self.robot.posture("home")
+        params = self._ws.params
+        params[_law.FREE_KV] = _checks.positive("free_kv", free_kv, allow_zero=True)
+        params[_law.LIMIT_ETA] = _checks.positive("limit_eta", limit_eta, allow_zero=True)
+        params[_law.LIMIT_RANGE] = _checks.positive("limit_range", limit_range, allow_zero=True)
+        self._ws.limits[0], self._ws.limits[1] = self.robot.lower, self.robot.upper
+        self.limit_range = float(params[_law.LIMIT_RANGE])
+        self.eta = _checks.positive("eta", eta, allow_zero=True)
+        self.attraction = _checks.positive("attraction", attraction)
         self.tau = self._ws.tau
         self.error = self._ws.state[0:6]
         self.error_rate = self._ws.state[6:12]
         self.tool_velocity = self._ws.state[24:30]
+        self.target = self._ws.state[30:33]
         self.set_gains(gains if gains is not None else Gains())
+        self.obstacles = ObstacleField()
+        self.clearance = float("nan")
+        self._capsule_setup()
+
+    def _capsule_setup(self) -> None:
+        """The links' capsules as the obstacle kernel reads them: frame indices and radii."""
+        model, data = self.eedp.model, self.eedp.data
+        frames: list[int] = []
+        rows = []
+        self._protected = [c for c in self.robot.spec.capsules if c.protected]
+        for capsule in self._protected:
+            ends = []
+            for name in (capsule.start, capsule.end):
+                frame = model.getFrameId(name)
+                if frame not in frames:
+                    frames.append(frame)
+                ends.append(frames.index(frame))
+            joint = model.frames[model.getFrameId(capsule.end)].parentJoint
+            rows.append((ends[0], ends[1], joint - 1))  # joints count from 1 in the model
+        self._capsule_frames = frames
+        self._frame_views = tuple(data.oMf[f].translation for f in frames)
+        self._capsules = np.array(rows, dtype=np.int64).reshape(-1, 3)
+        self._radii = np.array([c.radius for c in self._protected])
+        self.clearances = np.full((len(rows), self.obstacles.rows.shape[0]), np.inf)
+        self._joint_jacobians = data.J  # a view, refreshed by computeAllTerms
+
+    @property
+    def capsule_names(self) -> list[str]:
+        """The protected links' names, in the order of :attr:`clearances`' rows."""
+        return [c.name for c in self._protected]
+
+    def set_compliance(self, constraint: npt.ArrayLike | None) -> None:
+        """Comply with ``constraint`` (a row of :func:`geometry.constraint_row`), or stop (None)."""
+        if constraint is None:
+            self._ws.constraint[:] = 0.0
+        else:
+            self._ws.constraint[:] = _checks.vector("constraint", constraint, G.CONSTRAINT_ROW)
+
+    @property
+    def complying(self) -> bool:
+        """True while a compliance constraint is set."""
+        return bool(self._ws.constraint[0])
 
     @property
     def posture(self) -> np.ndarray:
@@ -99,24 +177,42 @@ class OperationalSpaceController:
         self._ws.gains[:] = np.hstack([gains.kp, gains.kv])
 
     def command(self, q: np.ndarray, dq: np.ndarray, setpoint: SetPoint,
-                mode: TaskMode = TaskMode.POSE) -> np.ndarray:
+                mode: TaskMode = TaskMode.POSE, t: float = 0.0) -> np.ndarray:
         """Joint torques (n,) [N m] that servo the task ``mode`` to ``setpoint`` at ``(q, dq)``.
 
-        ``q`` and ``dq`` are trusted (the servo loop's own arrays); validate them at the
-        edge with :meth:`Robot.check_configuration` if they come from elsewhere.
+        ``t`` [s] is the controller's clock, which places moving obstacles. ``q`` and ``dq``
+        are trusted (the servo loop's own arrays); validate them at the edge with
+        :meth:`Robot.check_configuration` if they come from elsewhere.
         """
-        eedp = self.eedp
+        eedp, ws = self.eedp, self._ws
+        avoiding = self.obstacles.count > 0
+        ws.params[_law.A_MAX] = self.attraction if avoiding else 0.0
+        eedp.kinematics(q, dq)
         if mode is TaskMode.JOINT:
-            eedp.kinematics(q, dq)
             _law.joint_law(eedp.A, eedp.b_minus_g, q, dq, setpoint.joints,
                            self.gains.joint_kp, self.gains.joint_kv, self.tau)
-            return self.tau
-        m = 6 if mode is TaskMode.POSE else 3
-        eedp.kinematics(q, dq)
-        ws = self._ws
-        status = _law.exact_tick(eedp.A, eedp.b_minus_g, eedp.gravity_torque, eedp.J, eedp.h,
-                                 eedp.position, eedp.rotation, q, dq, setpoint.cartesian, m,
-                                 ws.scale, ws.params, ws.Lambda, ws.Jbar, ws.mu, ws.p, ws.gains,
-                                 ws.posture, ws.posture_kp, ws.state, ws.tau)
-        eedp.settle(status, m, q)
+            self.target[:] = setpoint.position
+        else:
+            m = 6 if mode is TaskMode.POSE else 3
+            status = _law.exact_tick(
+                eedp.A, eedp.b_minus_g, eedp.gravity_torque, eedp.J, eedp.h, eedp.position,
+                eedp.rotation, q, dq, setpoint.cartesian, m, ws.scale, ws.params, ws.Lambda,
+                ws.Jbar, ws.mu, ws.p, ws.gains, ws.posture, ws.posture_kp, ws.state, ws.tau,
+                ws.constraint, ws.limits)
+            eedp.settle(status, m, q)
+        if avoiding:
+            self._avoid(t)
+        else:
+            self.clearance = float("nan")
         return self.tau
+
+    def _avoid(self, t: float) -> None:
+        """Add the obstacles' repulsion of every link (section 14)."""
+        eedp = self.eedp
+        pin.updateFramePlacements(eedp.model, eedp.data)  # refreshes the frame views
+        if self.clearances.shape[1] < self.obstacles.rows.shape[0]:
+            self.clearances = np.full((len(self._radii), self.obstacles.rows.shape[0]), np.inf)
+        self.clearance = _avoid.obstacles(
+            t, self.obstacles.rows, self.obstacles.count, self._frame_views, self._capsules,
+            self._radii, self._joint_jacobians, eedp.A, self.eta, eedp.max_inertia, self.tau,
+            self.clearances)

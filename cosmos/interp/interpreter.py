@@ -13,16 +13,17 @@ import math
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TextIO
+from typing import Any, TextIO
 
 import numpy as np
 import pinocchio as pin
 
-from cosmos.control import TaskMode
+from cosmos.control import TaskMode, geometry, shapes
 from cosmos.control import orientation as ori
+from cosmos.control.shapes import MARGIN
 from cosmos.errors import CosmosError, ExecutionError, SimulationError
 from cosmos.plan import plan as P
-from cosmos.plan.trajectory import CartesianLine, JointMove, ViaPath
+from cosmos.plan.trajectory import ArcPath, CartesianLine, JointMove, ViaPath
 from cosmos.robot.workspace import Workspace
 from cosmos.servo import ServoLoop
 
@@ -90,6 +91,7 @@ class Interpreter:
         self.hold = P.Pose(position, orientation)
         self.mode = TaskMode.POSE
         self._joint_hold: np.ndarray | None = None
+        self.constraint: np.ndarray | None = None
         self._hold_setpoint()
 
     # -- the Context of deferred values ---------------------------------------------------
@@ -151,32 +153,67 @@ class Interpreter:
             if step.relative:
                 position = start.position + position
             goal = P.Pose(position, start.orientation)
+        if self.constraint is not None:
+            self._move_on_constraint(start, goal, step)
+            return
         mode = TaskMode.POSITION if (step.orientation is P.Orientation.FREE
                                      and not isinstance(target, P.Pose)) else TaskMode.POSE
         vias = [np.asarray(P.resolve(v, self), dtype=float) for v in step.via]
         if not step.checked:
             self._check_reach(goal, mode, vias, step)
-        rotation = float(np.linalg.norm(ori.orientation_error(goal.orientation,
-                                                              start.orientation)))
         points = [start.position, *vias, goal.position]
         if vias:
-            path = ViaPath(points, start.orientation, goal.orientation, 1.0)
-            length = path.length
+            length = ViaPath(points, start.orientation, goal.orientation, 1.0).length
         else:
             length = float(np.linalg.norm(goal.position - start.position))
-        if step.duration is not None:
-            duration = step.duration
-        else:
-            turning = PROFILE_PEAK * rotation / self.tol.angular_speed
-            duration = max(PROFILE_PEAK * length / step.speed,
-                           turning if mode is TaskMode.POSE else 0.0, self.tol.min_duration)
+        duration = self._duration(step, length, start, goal, mode)
         if vias:
-            rows = ViaPath(points, start.orientation, goal.orientation, duration).samples(self.rate)
+            path: Any = ViaPath(points, start.orientation, goal.orientation, duration)
         else:
-            rows = CartesianLine(start.position, start.orientation, goal.position,
-                                 goal.orientation, duration).samples(self.rate)
+            path = CartesianLine(start.position, start.orientation, goal.position,
+                                 goal.orientation, duration)
         if mode is TaskMode.POSITION:
             self.controller.set_posture(self.loop.arm.q)  # the wrist holds where it is
+        self._follow(path.samples(self.rate), mode)
+        self.hold = goal
+        self._settle_cartesian(goal, mode, step, duration)
+
+    def _move_on_constraint(self, start: P.Pose, goal: P.Pose, step: P.Move) -> None:
+        """A MOVE while complying: along the constraint, to the target's projection on it."""
+        row = self.constraint
+        assert row is not None
+        goal = P.Pose(geometry.nearest_point(row, goal.position), goal.orientation)
+        self._check_reach(goal, TaskMode.POSE, [], step)
+        kind = int(row[0])
+        if kind in (shapes.CIRCLE, shapes.SPHERE_CONSTRAINT):
+            normal = row[4:7] if kind == shapes.CIRCLE else None
+            arc = ArcPath(row[1:4], row[7], start.position, goal.position, start.orientation,
+                          goal.orientation, 1.0, normal)
+            duration = self._duration(step, arc.length, start, goal, TaskMode.POSE)
+            path: Any = ArcPath(row[1:4], row[7], start.position, goal.position,
+                                start.orientation, goal.orientation, duration, normal)
+        else:  # a line or a plane: the straight line between two of its points stays on it
+            length = float(np.linalg.norm(goal.position - start.position))
+            duration = self._duration(step, length, start, goal, TaskMode.POSE)
+            path = CartesianLine(start.position, start.orientation, goal.position,
+                                 goal.orientation, duration)
+        self.controller.set_compliance(None)  # the path is servoed stiffly, then complied on
+        self._follow(path.samples(self.rate), TaskMode.POSE)
+        self.hold = goal
+        self._settle_cartesian(goal, TaskMode.POSE, step, duration)
+        self.controller.set_compliance(row)
+
+    def _duration(self, step: P.Move, length: float, start: P.Pose, goal: P.Pose,
+                  mode: TaskMode) -> float:
+        """The move's duration: as given, or from its speed and its turn."""
+        if step.duration is not None:
+            return step.duration
+        turn = float(np.linalg.norm(ori.orientation_error(goal.orientation, start.orientation)))
+        turning = PROFILE_PEAK * turn / self.tol.angular_speed if mode is TaskMode.POSE else 0.0
+        return max(PROFILE_PEAK * length / step.speed, turning, self.tol.min_duration)
+
+    def _follow(self, rows: np.ndarray, mode: TaskMode) -> None:
+        """Servo the Cartesian set-point through ``rows``, one per tick."""
         self.mode = mode
         self.loop.mode = mode
         self._joint_hold = None
@@ -184,8 +221,53 @@ class Interpreter:
         for row in rows:
             cartesian[:] = row
             self._tick()
+
+    # -- compliance and obstacles ----------------------------------------------------------
+    def _comply(self, step: P.Comply) -> None:
+        row = np.asarray(P.resolve(step.constraint, self), dtype=float)
+        self.controller.set_compliance(None)
+        self.constraint = None
+        start = self._cartesian_start()
+        goal = P.Pose(geometry.nearest_point(row, start.position), start.orientation)
+        self._check_reach(goal, TaskMode.POSE, [], step)
+        distance = float(np.linalg.norm(goal.position - start.position))
+        if distance > 0.1 * self.tol.position:  # first to the constraint's nearest point
+            duration = max(PROFILE_PEAK * distance / step.speed, self.tol.min_duration)
+            self._follow(CartesianLine(start.position, start.orientation, goal.position,
+                                       goal.orientation, duration).samples(self.rate),
+                         TaskMode.POSE)
+            self.hold = goal
+            self._settle_cartesian(goal, TaskMode.POSE, step, duration)
         self.hold = goal
-        self._settle_cartesian(goal, mode, step, duration)
+        self.mode = TaskMode.POSE
+        self._hold_setpoint()
+        self.constraint = row
+        self.controller.set_compliance(row)
+
+    def _stiff(self, step: P.Stiff) -> None:
+        self.controller.set_compliance(None)
+        self.constraint = None
+        position, orientation = self.here()
+        if self.mode is TaskMode.POSE and self._joint_hold is None:
+            orientation = self.hold.orientation  # the orientation was servoed: keep its set-point
+        self.hold = P.Pose(position, orientation)
+        self._joint_hold = None
+        self.mode = TaskMode.POSE
+        self._hold_setpoint()
+
+    def _avoid_step(self, step: P.Avoid) -> None:
+        self.controller.obstacles.add(step.name, P.resolve(step.obstacle, self))
+
+    def _shift(self, step: P.Shift) -> None:
+        field = self.controller.obstacles
+        if step.target is not None:
+            target = np.asarray(P.resolve(step.target, self), dtype=float)
+        else:
+            target = field.origin(step.name, self.loop.t) + step.offset
+        field.shift(step.name, target, self.loop.t, step.duration)
+
+    def _forget(self, step: P.Forget) -> None:
+        self.controller.obstacles.remove(step.name)
 
     def _joint_move(self, step: P.JointMove) -> None:
         q_start = self._joint_hold if self._joint_hold is not None else self.loop.arm.q.copy()
@@ -262,6 +344,11 @@ class Interpreter:
         P.SetGains: _set_gains,  # type: ignore[dict-item]
         P.Print: _print,  # type: ignore[dict-item]
         P.Bind: _bind,  # type: ignore[dict-item]
+        P.Comply: _comply,  # type: ignore[dict-item]
+        P.Stiff: _stiff,  # type: ignore[dict-item]
+        P.Avoid: _avoid_step,  # type: ignore[dict-item]
+        P.Shift: _shift,  # type: ignore[dict-item]
+        P.Forget: _forget,  # type: ignore[dict-item]
     }
 
     # -- helpers --------------------------------------------------------------------------
@@ -295,6 +382,9 @@ class Interpreter:
 
     def _cartesian_start(self) -> P.Pose:
         """The set-point a Cartesian motion starts from (continuous with the hold)."""
+        if self.constraint is not None:  # where the compliance has let the arm go
+            return P.Pose(geometry.nearest_point(self.constraint, self.here()[0]),
+                          self.hold.orientation)
         if self._joint_hold is not None:
             position, orientation = self._pose_of_joint_hold()
             return P.Pose(position, orientation)
@@ -357,16 +447,36 @@ class Interpreter:
     def _why_not_complete(self, error: float, angle: float, speed: float) -> str:
         arm = self.loop.arm
         lower, upper = self.robot.lower, self.robot.upper
-        at_stop = [i for i in range(len(arm.q))
-                   if arm.q[i] <= lower[i] + 1e-6 or arm.q[i] >= upper[i] - 1e-6]
+        near = self.controller.limit_range + 1e-6  # where the limits' potential holds a joint
+        pressed = []
+        for i in range(len(arm.q)):
+            if arm.q[i] - lower[i] <= near or upper[i] - arm.q[i] <= near:
+                limit = lower[i] if arm.q[i] - lower[i] < upper[i] - arm.q[i] else upper[i]
+                pressed.append(f"joint {i + 1} ({math.degrees(arm.q[i]):.1f} deg) against "
+                               f"its limit of {math.degrees(limit):.0f} deg")
         parts = [f"the tool point is still {error * 1e3:.1f} mm"]
         if angle > self.tol.angle:
             parts.append(f"{math.degrees(angle):.2f} deg")
         text = " and ".join(parts) + " from the target"
         if speed > self.tol.speed:
             text += f" and moving at {speed * 1e3:.1f} mm/s"
-        if at_stop:
-            names = ", ".join(f"joint {i + 1} ({math.degrees(arm.q[i]):.1f} deg)"
-                              for i in at_stop)
-            text += f", with {names} at its limit"
+        if pressed:
+            text += ", with " + " and ".join(pressed)
+        blocking = self._blocking_obstacle()
+        if blocking:
+            text += f", held back by obstacle {blocking}"
         return text
+
+    def _blocking_obstacle(self) -> str | None:
+        """The obstacle nearest to the arm, if the arm is within its margin, for messages."""
+        field = self.controller.obstacles
+        if not field.count:
+            return None
+        clearances = self.controller.clearances[:, :field.count]
+        link, index = np.unravel_index(int(np.argmin(clearances)), clearances.shape)
+        clearance = float(clearances[link, index])
+        if clearance >= field.rows[index][MARGIN]:
+            return None
+        name = self.controller.capsule_names[link]
+        return (f"'{field.names[index]}' (its clearance to the {name} is "
+                f"{clearance * 1e3:.1f} mm)")

@@ -26,6 +26,7 @@ from typing import Any, ClassVar, NamedTuple
 import numpy as np
 
 from cosmos.control import orientation as ori
+from cosmos.control import shapes
 from cosmos.errors import CompileError, ProgramErrors, SourceError, SourceLocation
 from cosmos.lang import syntax as S
 from cosmos.lang.units import DEFAULT_FACTOR, UNITS, WORDS, Kind
@@ -39,8 +40,12 @@ MAX_STEPS = 1_000_000
 DEFAULT_SPEED = 0.2
 #: Operational-space stiffness before any GAINS statement [1/s^2].
 DEFAULT_KP = 400.0
+#: An obstacle's margin (the potential's limit distance rho_0) when MARGIN is not given [m].
+DEFAULT_MARGIN = 0.10
+#: The largest PUSH [N].
+MAX_PUSH = 500.0
 
-Evaluator = Callable[[P.Context], object]
+Evaluator = Callable[[P.Context], Any]
 
 #: The words that begin statements, for the near match of a misspelt one.
 STATEMENT_WORDS = ("POINT", "FRAME", "LET", "MOVE", "HOME", "WAIT", "SPEED", "GAINS", "TOOL",
@@ -122,6 +127,8 @@ class Compiler:
         self.speed = DEFAULT_SPEED
         self.tool = np.zeros(3)
         self.motion_time = 0.0
+        self.complying = False
+        self.obstacles: dict[str, np.ndarray | None] = {}  # rows where known statically
         self._calls: list[str] = []
         self._overflow = False
         home_position, home_orientation = self._pose_at(robot.posture("home"))
@@ -492,6 +499,12 @@ class Compiler:
         return time, peak
 
     def _MoveTo(self, st: S.MoveTo) -> None:
+        if self.complying and st.via:
+            raise self._error("VIA is not for a move along a compliance constraint: STIFF "
+                              "first", st.via[0].pos)
+        if self.complying and isinstance(st.orient, S.OrientFree):
+            raise self._error("while complying the orientation is held: ORIENT FREE needs "
+                              "STIFF first", st.orient.pos)
         duration, speed = self._timing(st.duration, st.speed)
         val = self.value(st.target)
         free = isinstance(st.orient, S.OrientFree)
@@ -553,7 +566,7 @@ class Compiler:
                speed: float) -> None:
         """Follow the held pose after a move, and the motion time."""
         start = self.position
-        self.position = goal if isinstance(goal, np.ndarray) else None
+        self.position = goal if isinstance(goal, np.ndarray) and not self.complying else None
         self.orientation = orientation
         if duration is not None:
             self.motion_time += duration
@@ -566,6 +579,8 @@ class Compiler:
 
         Returns True if the whole move was checked, False if the run time must check it.
         """
+        if self.complying:
+            return False  # the target is projected on the constraint when the move starts
         tooled = bool(self.tool.any())
         rotation = None
         if tooled and not free and orientation is not None:
@@ -586,6 +601,7 @@ class Compiler:
             if problem:
                 raise self._error(f"target {self._show(point)} is out of reach: {problem}",
                                   st.pos)
+            self._check_obstacles(point, st)
         if self.position is not None and isinstance(goal, np.ndarray) and not vias:
             self._check_line(self.position, goal, st)
         return complete
@@ -732,15 +748,153 @@ class Compiler:
                              else P.Deferred(lambda ctx, f=val.deferred: np.degrees(f(ctx))))  # type: ignore[misc]
         self._add(P.Print(self.location(st.pos), tuple(items)))
 
-    # -- compliance and obstacles: their own issue ----------------------------------------
-    def _unsupported(self, st: S.Stmt) -> None:
-        word = type(st).__name__
-        raise self._error(f"{word} statements are not available in this version of COSMOS "
-                          "yet", st.pos)
+    # -- compliance ------------------------------------------------------------------------
+    def _comply(self, st: S.Stmt, kind: str, point: S.Expr, direction: S.Expr | None,
+                radius: S.Expr | None, words: tuple[str, str]) -> None:
+        at = self._point(point, words[0])
+        axis = self._direction(direction, words[1]) if direction is not None else \
+            np.array([0.0, 0.0, 1.0])
+        size = self._positive(radius, Kind.LENGTH, "RADIUS") if radius is not None else 0.0
+        if at.is_const:
+            row: Any = shapes.constraint_row(kind, at.const, axis, size)
+        else:
+            fn = at.deferred
+            assert fn is not None
+            row = P.Deferred(lambda ctx: shapes.constraint_row(kind, fn(ctx), axis, size))
+        self._add(P.Comply(self.location(st.pos), row, self.speed))
+        self.complying = True
+        self.position = None  # the arm goes to the constraint and may be pushed along it
 
-    _ComplyLine = _ComplyPlane = _ComplyCircle = _ComplySphere = _Stiff = _Push = _unsupported
-    _AvoidSphere = _AvoidCylinder = _AvoidBox = _AvoidCone = _AvoidPlane = _unsupported
-    _Shift = _Forget = _unsupported
+    def _ComplyLine(self, st: S.ComplyLine) -> None:
+        self._comply(st, "line", st.through, st.along, None, ("THROUGH", "ALONG"))
+
+    def _ComplyPlane(self, st: S.ComplyPlane) -> None:
+        self._comply(st, "plane", st.through, st.normal, None, ("THROUGH", "NORMAL"))
+
+    def _ComplyCircle(self, st: S.ComplyCircle) -> None:
+        self._comply(st, "circle", st.center, st.normal, st.radius, ("CENTER", "NORMAL"))
+
+    def _ComplySphere(self, st: S.ComplySphere) -> None:
+        self._comply(st, "sphere", st.center, None, st.radius, ("CENTER", ""))
+
+    def _Stiff(self, st: S.Stiff) -> None:
+        self._add(P.Stiff(self.location(st.pos)))
+        self.complying = False
+        self.position = None  # it holds where the arm is
+
+    def _Push(self, st: S.Push) -> None:
+        force = self.constant(st.force, Kind.FORCE, 3, "PUSH")
+        size = float(np.linalg.norm(force))
+        if size > MAX_PUSH:
+            raise self._error(f"a push of {size:g} N is more than the {MAX_PUSH:g} N a "
+                              "simulated hand may push with", st.force.pos)
+        duration = self._positive(st.duration, Kind.TIME, "FOR")
+        self._add(P.Hold(self.location(st.pos), duration, force))
+        self.motion_time += duration
+        if self.complying:
+            self.position = None  # pushed along the constraint
+
+    # -- obstacles -------------------------------------------------------------------------
+    def _avoid(self, st: S.Stmt, name: str, kind: str, origin: S.Expr, margin: S.Expr | None,
+               **fields: Any) -> None:
+        if name in self.names:  # (kind and redefinition as for any name)
+            self._define(name, "obstacle", None, st.pos)
+        at = self._point(origin, "the obstacle's position")
+        rho_0 = self._positive(margin, Kind.LENGTH, "MARGIN") if margin is not None else \
+            DEFAULT_MARGIN
+        if at.is_const:
+            row: Any = shapes.obstacle_row(kind, at.const, margin=rho_0, **fields)
+            static: np.ndarray | None = row
+        else:
+            fn = at.deferred
+            assert fn is not None
+            row = P.Deferred(lambda ctx: shapes.obstacle_row(kind, fn(ctx), margin=rho_0,
+                                                             **fields))
+            static = None
+        self._define(name, "obstacle", st, st.pos)
+        self.obstacles[name] = static
+        self._add(P.Avoid(self.location(st.pos), name, row))
+
+    def _AvoidSphere(self, st: S.AvoidSphere) -> None:
+        self._avoid(st, st.name, "sphere", st.center, st.margin,
+                    radius=self._positive(st.radius, Kind.LENGTH, "RADIUS"))
+
+    def _AvoidCylinder(self, st: S.AvoidCylinder) -> None:
+        self._avoid(st, st.name, "cylinder", st.base, st.margin,
+                    axis=self._direction(st.axis, "AXIS"),
+                    radius=self._positive(st.radius, Kind.LENGTH, "RADIUS"),
+                    length=self._positive(st.length, Kind.LENGTH, "LENGTH"))
+
+    def _AvoidBox(self, st: S.AvoidBox) -> None:
+        size = self.constant(st.size, Kind.LENGTH, 3, "SIZE")
+        if np.any(size <= 0):
+            raise self._error(f"a box needs three sizes more than 0, found {self._show(size)}",
+                              st.size.pos)
+        rotation = np.eye(3) if st.orientation is None else \
+            ori.matrix_from_quat(self._orientation(st.orientation))
+        self._avoid(st, st.name, "box", st.center, st.margin, size=size, rotation=rotation)
+
+    def _AvoidCone(self, st: S.AvoidCone) -> None:
+        angle = self._positive(st.angle, Kind.ANGLE, "ANGLE")
+        if angle >= math.pi / 2:
+            raise self._error(f"a cone's half angle must be below 90 deg, found "
+                              f"{math.degrees(angle):g} deg", st.angle.pos)
+        self._avoid(st, st.name, "cone", st.apex, st.margin,
+                    axis=self._direction(st.axis, "AXIS"), angle=angle,
+                    length=self._positive(st.length, Kind.LENGTH, "LENGTH"))
+
+    def _AvoidPlane(self, st: S.AvoidPlane) -> None:
+        self._avoid(st, st.name, "plane", st.through, st.margin,
+                    axis=self._direction(st.normal, "NORMAL"))
+
+    def _obstacle(self, name: str, pos: S.Pos) -> None:
+        binding = self._lookup(name, pos)
+        if binding.kind != "obstacle":
+            raise self._error(f"'{name}' is a {binding.kind}, not an obstacle", pos)
+
+    def _Shift(self, st: S.Shift) -> None:
+        self._obstacle(st.name, st.pos)
+        duration = self._positive(st.duration, Kind.TIME, "IN", allow_zero=True) \
+            if st.duration is not None else 0.0
+        static = self.obstacles.get(st.name)
+        target: Any = None
+        offset = None
+        if st.to is not None:
+            where = self._point(st.to, "the obstacle's new position")
+            target = np.asarray(where.const, dtype=float) if where.is_const else \
+                P.Deferred(where.deferred)  # type: ignore[arg-type]
+            moved = target if isinstance(target, np.ndarray) else None
+        else:
+            offset = self.constant(st.by, Kind.LENGTH, 3, "BY")  # type: ignore[arg-type]
+            moved = None if static is None else static[shapes.ORIGIN] + offset
+        if static is not None and moved is not None:
+            static = static.copy()
+            static[shapes.ORIGIN] = moved  # where it will be: the later targets are checked there
+        self.obstacles[st.name] = static if moved is not None else None
+        self._add(P.Shift(self.location(st.pos), st.name, target, offset, duration))
+
+    def _Forget(self, st: S.Forget) -> None:
+        self._obstacle(st.name, st.pos)
+        del self.names[st.name]
+        self.obstacles.pop(st.name, None)
+        self._add(P.Forget(self.location(st.pos), st.name))
+
+    def _check_obstacles(self, point: np.ndarray, st: S.Stmt) -> None:
+        """A target inside an obstacle or its margin is an error (obstacles known statically)."""
+        if not self.obstacles:
+            return
+        from cosmos.control import geometry  # compiled code: only for programs with obstacles
+
+        for name, row in self.obstacles.items():
+            if row is None:
+                continue
+            distance, _ = geometry.signed_distance(row, point)
+            margin = float(row[shapes.MARGIN])
+            if distance < margin:
+                where = "inside obstacle" if distance < 0 else \
+                    f"{distance * 1e3:.0f} mm from obstacle"
+                raise self._error(f"target {self._show(point)} is {where} '{name}', within "
+                                  f"its margin of {margin * 1e3:.0f} mm", st.pos)
 
     # -- kinematics -----------------------------------------------------------------------
     def _pose_at(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -136,11 +136,12 @@ class Trace:
 
     def on_tick(self, loop: ServoLoop) -> None:
         """Record the tick's state, set-point and command."""
-        eedp = loop.controller.eedp
+        controller = loop.controller
+        eedp = controller.eedp
         arm = loop.arm
-        _record(self._rows[self._count], arm.t, loop.line, eedp.position,
-                loop.setpoint.cartesian, eedp.rotation, arm.q, arm.dq, loop.controller.tau,
-                self._limit, arm.force, loop.clearance)
+        _record(self._rows[self._count], arm.t, loop.line, eedp.position, controller.target,
+                eedp.rotation, arm.q, arm.dq, controller.tau, self._limit, arm.force,
+                controller.clearance)
         self._count += 1
         if self._count == len(self._rows):
             self.flush()

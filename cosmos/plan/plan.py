@@ -157,6 +157,56 @@ class Bind(Step):
 
 
 @dataclass(frozen=True)
+class Comply(Step):
+    """Comply with ``constraint`` from now on (COMPLY ...).
+
+    The constraint is a row of :func:`cosmos.control.shapes.constraint_row`, or a
+    :class:`Deferred` one (a constraint through HERE). The tool first goes to the constraint's
+    nearest point at ``speed`` [m/s].
+    """
+
+    constraint: Value
+    speed: float = 0.2
+
+
+@dataclass(frozen=True)
+class Stiff(Step):
+    """End compliance and hold the pose the arm is in (STIFF)."""
+
+
+@dataclass(frozen=True)
+class Avoid(Step):
+    """Avoid obstacle ``name`` from now on (AVOID ...).
+
+    The obstacle is a row of :func:`cosmos.control.shapes.obstacle_row`, or a
+    :class:`Deferred` one.
+    """
+
+    name: str
+    obstacle: Value
+
+
+@dataclass(frozen=True)
+class Shift(Step):
+    """Move obstacle ``name`` to ``target`` (3,) [m], or by ``offset``, over ``duration`` [s].
+
+    The obstacle moves while the next statements run (SHIFT ... IN).
+    """
+
+    name: str
+    target: Value | None
+    offset: np.ndarray | None
+    duration: float
+
+
+@dataclass(frozen=True)
+class Forget(Step):
+    """Stop avoiding obstacle ``name`` (FORGET)."""
+
+    name: str
+
+
+@dataclass(frozen=True)
 class Plan:
     """A compiled program: its steps, and facts the compiler established about it.
 

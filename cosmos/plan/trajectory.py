@@ -18,6 +18,8 @@ servo loop only copies one row per tick.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import numpy.typing as npt
 
@@ -166,4 +168,58 @@ class ViaPath:
         tangent = self.spline(u, 1)
         rows[:, sp.VELOCITY] = tangent * du[:, None]
         rows[:, sp.ACCELERATION] = self.spline(u, 2) * (du**2)[:, None] + tangent * ddu[:, None]
+        return rows
+
+
+class ArcPath:
+    r"""A move along a circle's or a sphere's surface (MOVE TO while complying on one).
+
+    From :math:`p_0` to :math:`p_1`, both at ``radius`` from ``centre``, the shortest arc of
+    the great circle through them (of the circle itself, when ``normal`` gives its plane):
+
+    .. math:: p(s) = c + r\,(\cos(s\theta)\,u_0 + \sin(s\theta)\,w)
+
+    with :math:`u_0` towards :math:`p_0`, :math:`w` the unit vector of the arc's plane
+    perpendicular to it and :math:`s` the quintic profile; the orientation turns from ``q0`` to
+    ``q1`` with the same profile.
+    """
+
+    def __init__(self, centre: npt.ArrayLike, radius: float, p0: npt.ArrayLike,
+                 p1: npt.ArrayLike, q0: npt.ArrayLike, q1: npt.ArrayLike, duration: float,
+                 normal: npt.ArrayLike | None = None) -> None:
+        self.centre = _checks.vector("centre", centre, 3)
+        self.radius = _checks.positive("radius", radius)
+        u0 = _checks.direction("p0 - centre", _checks.vector("p0", p0, 3) - self.centre)
+        u1 = _checks.direction("p1 - centre", _checks.vector("p1", p1, 3) - self.centre)
+        cos = float(np.clip(u0 @ u1, -1.0, 1.0))
+        self.angle = math.acos(cos)
+        if normal is not None:
+            n = _checks.direction("normal", normal)
+            w = np.cross(n, u0)
+            if np.cross(u0, u1) @ n < 0.0:
+                w = -w
+        else:
+            w = u1 - cos * u0
+            if np.linalg.norm(w) < 1e-9:  # the same point, or opposite: any great circle
+                w = np.cross(u0, [1.0, 0.0, 0.0] if abs(u0[0]) < 0.9 else [0.0, 1.0, 0.0])
+        self.u0, self.w = u0, w / np.linalg.norm(w)
+        self.orientation = CartesianLine(self.centre + self.radius * u0, q0,
+                                         self.centre + self.radius * u1, q1, duration)
+        self.duration = self.orientation.duration
+        self.length = self.radius * self.angle
+
+    def samples(self, rate: float) -> np.ndarray:
+        """Set-point rows (N, 19) at ``rate`` [Hz] from t = 0 to t = duration inclusive."""
+        n = int(round(self.duration * rate)) + 1
+        t = np.arange(n) / rate
+        rows = self.orientation.at(t)
+        T, r, theta = self.duration, self.radius, self.angle
+        s, ds, dds = quintic(t / T)
+        phi, dphi, ddphi = theta * s, theta * ds / T, theta * dds / T**2
+        cos, sin = np.cos(phi)[:, None], np.sin(phi)[:, None]
+        radial = cos * self.u0 + sin * self.w
+        along = -sin * self.u0 + cos * self.w
+        rows[:, sp.POSITION] = self.centre + r * radial
+        rows[:, sp.VELOCITY] = r * dphi[:, None] * along
+        rows[:, sp.ACCELERATION] = r * ddphi[:, None] * along - r * (dphi**2)[:, None] * radial
         return rows

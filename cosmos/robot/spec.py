@@ -21,6 +21,24 @@ from cosmos.errors import ArgumentError
 
 
 @dataclass(frozen=True)
+class Capsule:
+    """A segment with a radius that stands for a link's body.
+
+    Attributes:
+        name: the link's name.
+        start, end: the model frames whose origins are the segment's ends.
+        radius: [m].
+        protected: kept away from obstacles (False for a part that cannot move away).
+    """
+
+    name: str
+    start: str
+    end: str
+    radius: float
+    protected: bool = True
+
+
+@dataclass(frozen=True)
 class ArmSpec:
     """A serial arm's parameter table, in SI units and radians.
 
@@ -38,6 +56,7 @@ class ArmSpec:
         coulomb_friction: Coulomb friction reflected to the joints, ``Tc |G|`` (n, 2) [N m],
             for the positive and the negative direction of motion.
         postures: named joint configurations, each (n,) [rad].
+        capsules: the links' bodies, for obstacle avoidance and the view.
     """
 
     name: str
@@ -54,6 +73,7 @@ class ArmSpec:
     viscous_friction: np.ndarray
     coulomb_friction: np.ndarray
     postures: dict[str, np.ndarray]
+    capsules: tuple[Capsule, ...] = ()
 
     @property
     def nv(self) -> int:
@@ -119,6 +139,9 @@ def load_spec(table: dict) -> ArmSpec:
         viscous_friction=column("B") * gear**2,
         coulomb_friction=np.array([row["Tc"] for row in rows], dtype=float) * np.abs(gear)[:, None],
         postures={k: np.radians(np.array(v, dtype=float)) for k, v in table["postures"].items()},
+        capsules=tuple(Capsule(c["name"], c["from"], c["to"], float(c["radius"]),
+                               bool(c.get("protected", True)))
+                       for c in table.get("capsule", ())),
     )
 
 

@@ -57,7 +57,6 @@ class ServoLoop:
         mode: the task of the next tick (:class:`TaskMode`).
         ticks: ticks run so far.
         line: the program line being executed, for observers (0 when none).
-        clearance: smallest distance to an obstacle at the last tick [m] (NaN when none).
     """
 
     def __init__(self, controller: OperationalSpaceController, arm: Arm,
@@ -70,7 +69,6 @@ class ServoLoop:
         self.mode = TaskMode.POSE
         self.ticks = 0
         self.line = 0
-        self.clearance = float("nan")
         self.observers: list[Observer] = []
 
     @property
@@ -81,7 +79,7 @@ class ServoLoop:
     def tick(self) -> np.ndarray:
         """Run one servo period; returns the commanded torques (n,) [N m] (before saturation)."""
         arm = self.arm
-        tau = self.controller.command(arm.q, arm.dq, self.setpoint, self.mode)
+        tau = self.controller.command(arm.q, arm.dq, self.setpoint, self.mode, arm.t)
         for observer in self.observers:
             observer.on_tick(self)
         arm.step(tau)
@@ -91,4 +89,4 @@ class ServoLoop:
     def settle_observation(self) -> None:
         """Refresh the controller's view of the arm without stepping (for a final trace row)."""
         arm = self.arm
-        self.controller.command(arm.q, arm.dq, self.setpoint, self.mode)
+        self.controller.command(arm.q, arm.dq, self.setpoint, self.mode, arm.t)
