@@ -4,7 +4,9 @@ Prints, for the PUMA 560 at a non-singular configuration:
   (a) the median time of one full servo tick (EEDPs, control law, Gamma),
   (b) the median time of pinocchio.computeAllTerms measured in the same run, and the ratio,
   (c) the real-time factor (simulated s per wall s) of a closed loop at 1000 Hz, trace on
-      and off, for the default integration step and for one step per servo period.
+      and off, for the default integration step and for one step per servo period,
+  (d) the tick with three obstacles active near the arm (every link checked against each)
+      against the tick without, measured in the same run.
 
 Medians over repeated batches; the ratio is the figure to compare across machines, since both
 sides are measured in the same run on the same (shared, noisy) machine.
@@ -24,7 +26,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from cosmos.control import OperationalSpaceController, TaskMode
+from cosmos.control import OperationalSpaceController, TaskMode, shapes
 from cosmos.control import orientation as ori
 from cosmos.observers.trace import Trace
 from cosmos.plan.trajectory import CartesianLine
@@ -111,6 +113,27 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  (b) pinocchio.computeAllTerms      {cat:8.2f} us")
     print(f"  (a) servo tick, full pose (m = 6)  {full:8.2f} us   ratio {full / cat:5.2f} x")
     print(f"      servo tick, position (m = 3)   {pos:8.2f} us   ratio {pos / cat:5.2f} x")
+    avoiding = OperationalSpaceController(robot)
+    for name, row in [  # about the arm near home: the hand, the forearm, the elbow
+        ("ball", shapes.obstacle_row("sphere", (0.66, -0.12, 0.58), radius=0.05)),
+        ("post", shapes.obstacle_row("cylinder", (0.45, -0.30, 0.0), radius=0.04, length=1.2)),
+        ("crate", shapes.obstacle_row("box", (0.25, -0.05, 1.12), size=(0.1, 0.1, 0.1))),
+    ]:
+        avoiding.obstacles.add(name, row)
+
+    def avoiding_tick() -> None:
+        avoiding.command(q, dq, setpoint, TaskMode.POSE)
+
+    avoiding_tick()
+    near = int(np.sum(avoiding.clearances[:, :3] < 0.10))
+    t_plain, t_avoid = [], []
+    for _ in range(3):
+        t_plain.append(median_us(tick, batch, repeats))
+        t_avoid.append(median_us(avoiding_tick, batch, repeats))
+    plain, avoid = statistics.median(t_plain), statistics.median(t_avoid)
+    print(f"  (d) servo tick, three obstacles      {avoid:8.2f} us   ratio  {avoid / plain:5.2f} x "
+          f"the tick without ({plain:.2f} us); {near} of the "
+          f"{avoiding.clearances.shape[0] * 3} link-obstacle pairs within the margin")
     with tempfile.TemporaryDirectory() as tmp:
         print("  (c) closed loop at 1000 Hz, real-time factor (simulated s / wall s):")
         for dt in (5e-4, 1e-3):

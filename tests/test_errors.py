@@ -103,6 +103,40 @@ CASES = [
     ("missing parenthesis", "MOVE TO (0.5, 0, 0.5\n", 1, 21, ")"),
     ("stray character", "MOVE TO @\n", 1, 9, "'@'"),
     ("unknown unit", "WAIT 5 KG\n", 1, 8, "KG"),
+    # compliance and obstacles
+    ("target inside an obstacle's margin",
+     "AVOID SPHERE ball CENTER (0.55, 0.1, 0.45) RADIUS 0.05\nMOVE TO (0.55, 0.1, 0.35)\n",
+     2, 1, "is 50 mm from obstacle 'ball': the hand (radius 40 mm) would be within its margin"),
+    ("target inside an obstacle", "AVOID BOX crate CENTER (0.6, 0, 0.4) SIZE (0.2, 0.2, 0.2)\n"
+     "MOVE TO (0.6, 0, 0.45)\n", 2, 1, "is inside obstacle 'crate'"),
+    ("target near a shifted obstacle",
+     "AVOID SPHERE ball CENTER (0.5, 0.4, 0.4) RADIUS 0.05\nSHIFT ball TO (0.55, 0.1, 0.45) IN 2 S\n"
+     "MOVE TO (0.55, 0.1, 0.40)\n", 3, 1, "obstacle 'ball'"),
+    ("non-positive radius", "AVOID SPHERE ball CENTER (0.5, 0, 0.4) RADIUS 0\n", 1, 47,
+     "RADIUS must be more than 0"),
+    ("non-positive box size", "AVOID BOX b CENTER (0.5, 0, 0.1) SIZE (0.2, -0.1, 0.2)\n", 1, 39,
+     "a box needs three sizes more than 0"),
+    ("cone too wide", "AVOID CONE c APEX (0.5, 0, 0.6) AXIS (0, 0, -1) ANGLE 90 LENGTH 0.3\n",
+     1, 55, "half angle must be below 90 deg"),
+    ("zero-length axis", "AVOID CYLINDER p BASE (0.5, 0, 0) AXIS (0, 0, 0) RADIUS 0.04 LENGTH 1\n",
+     1, 40, "AXIS has zero length"),
+    ("two obstacles of one name", "AVOID SPHERE a CENTER (0.5, 0.4, 0.4) RADIUS 0.05\n"
+     "AVOID SPHERE a CENTER (0.5, -0.4, 0.4) RADIUS 0.05\n", 2, 1,
+     "obstacle 'a' is already defined at line 1"),
+    ("shift of an unknown obstacle", "AVOID SPHERE ball CENTER (0.5, 0.4, 0.4) RADIUS 0.05\n"
+     "SHIFT bal TO (0.5, 0.3, 0.4) IN 1 S\n", 2, 1, "unknown name 'bal' (did you mean 'ball'?)"),
+    ("shift of a point", "POINT p = (0.5, 0, 0.4)\nSHIFT p BY (0, 0.1, 0)\n", 2, 1,
+     "'p' is a point, not an obstacle"),
+    ("forget twice", "AVOID SPHERE b CENTER (0.5, 0.4, 0.4) RADIUS 0.05\nFORGET b\nFORGET b\n",
+     3, 1, "unknown name 'b'"),
+    ("VIA while complying", "COMPLY IN PLANE THROUGH HERE NORMAL (0, 0, 1)\n"
+     "MOVE TO (0.5, 0, 0.6) VIA (0.5, 0.1, 0.6)\n", 2, 27, "VIA is not for a move along"),
+    ("ORIENT FREE while complying", "COMPLY IN LINE THROUGH HERE ALONG (0, 1, 0)\n"
+     "MOVE TO (0.5, 0, 0.6) ORIENT FREE\n", 2, 30, "ORIENT FREE needs STIFF first"),
+    ("push too hard", "PUSH (0, 0, 1000) N FOR 1 S\n", 1, 6, "more than the 500 N"),
+    ("push of a length", "PUSH (0, 0, 10) MM FOR 1 S\n", 1, 6, "PUSH must be a force"),
+    ("zero radius circle", "COMPLY ON CIRCLE CENTER HERE NORMAL (0, 0, 1) RADIUS 0\n", 1, 54,
+     "RADIUS must be more than 0"),
 ]
 
 

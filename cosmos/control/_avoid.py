@@ -103,7 +103,11 @@ def search_segment(row, a, b, point, normal):
 
 @numba.njit(cache=True, nogil=True)
 def segments_apart(p0, p1, q0, q1):
-    """The least distance between the segments p0-p1 and q0-q1 (Ericson's closed form)."""
+    """``(distance, s, t)``: the least distance between the segments p0-p1 and q0-q1.
+
+    The nearest points are ``p0 + s (p1 - p0)`` and ``q0 + t (q1 - q0)`` (Ericson's closed
+    form).
+    """
     d1x, d1y, d1z = p1[0] - p0[0], p1[1] - p0[1], p1[2] - p0[2]
     d2x, d2y, d2z = q1[0] - q0[0], q1[1] - q0[1], q1[2] - q0[2]
     rx, ry, rz = p0[0] - q0[0], p0[1] - q0[1], p0[2] - q0[2]
@@ -131,7 +135,7 @@ def segments_apart(p0, p1, q0, q1):
     dx = rx + s * d1x - t * d2x
     dy = ry + s * d1y - t * d2y
     dz = rz + s * d1z - t * d2z
-    return math.sqrt(dx * dx + dy * dy + dz * dz)
+    return math.sqrt(dx * dx + dy * dy + dz * dz), s, t
 
 
 @numba.njit(cache=True, nogil=True)
@@ -140,8 +144,10 @@ def closed_form(row, a, b, point, normal):
 
     A sphere: the segment's point nearest its centre. A plane: the distance is linear along
     the segment, so an end is nearest (or, if the ends are on both sides, the end deepest in).
-    For the other primitives ``(lower bound, -1)``: a cylinder or a cone lies inside the
-    capsule of its axis and its largest radius, a box inside its circumscribed sphere.
+    A cylinder, when the segment's point nearest the axis is nearest it between the caps and
+    outside the radius: then the lateral surface is nearest, at that distance less the
+    radius. Otherwise ``(lower bound, -1)``: a cylinder or a cone lies inside the capsule of
+    its axis and its largest radius, a box inside its circumscribed sphere.
     """
     kind = int(row[geometry.KIND])
     if kind == geometry.SPHERE:
@@ -158,13 +164,16 @@ def closed_form(row, a, b, point, normal):
         return (d0, 0.0) if d0 <= d1 else (d1, 1.0)
     if kind == geometry.BOX:
         half = math.sqrt(row[10] ** 2 + row[11] ** 2 + row[12] ** 2)
-        return segments_apart(a, b, row[1:4], row[1:4]) - half, -1.0
+        return segments_apart(a, b, row[1:4], row[1:4])[0] - half, -1.0
     length = row[geometry.LENGTH]
     top = row[geometry.RADIUS] if kind == geometry.CYLINDER else \
         length * math.tan(row[geometry.ANGLE])
     for k in range(3):
         point[k] = row[1 + k] + length * row[4 + k]  # the axis' far end
-    return segments_apart(a, b, row[1:4], point) - top, -1.0
+    apart, s, t = segments_apart(a, b, row[1:4], point)
+    if kind == geometry.CYLINDER and 0.0 < t < 1.0 and apart > top:
+        return _at(row, a, b, s, point, normal), s  # (= apart - radius, with its normal)
+    return apart - top, -1.0
 
 
 @numba.njit(cache=True, nogil=True)

@@ -182,8 +182,9 @@ def operational_law(A, b_minus_g, J, h, position, R, q, dq, sp, gains, m, postur
             the tool, and the selection acts on :math:`F_m`: its normal directions are servoed
             (with the curvature's acceleration as feed-forward), its tangent ones only damped.
         free_kv: the damping [1/s] of the tangent (free) directions.
-        a_max: the largest linear :math:`F_m` [m/s^2] (0 for no bound): with obstacles about,
-            the goal's attraction is bounded, so that the repulsion always wins near them.
+        a_max: the largest :math:`K_p e` of the position [m/s^2] (0 for no bound): with
+            obstacles about, the goal's attraction is bounded, so that the repulsion wins near
+            them; the feed-forward and the damping are kept.
     """
     n = A.shape[0]
     e = state[0:6]
@@ -218,11 +219,23 @@ def operational_law(A, b_minus_g, J, h, position, R, q, dq, sp, gains, m, postur
         for i in range(3, 6):
             e[i] = 0.0
             de[i] = 0.0
-    # Figure 1: F_m = a_d - K_p e - K_v de
+    # Figure 1: F_m = a_d - K_p e - K_v de; with obstacles about, |K_p e| <= a_max for the
+    # position (the goal's attraction bounded; the feed-forward and the damping are kept).
+    pull = np.empty(6)
     for i in range(m):
-        s = sp[13 + i] if not (complying and i < 3) else curvature[i]
+        s = 0.0
         for k in range(6):
-            s -= gains[i, k] * e[k] + gains[i, 6 + k] * de[k]
+            s += gains[i, k] * e[k]
+        pull[i] = s
+    if a_max > 0.0:
+        size = math.sqrt(pull[0] * pull[0] + pull[1] * pull[1] + pull[2] * pull[2])
+        if size > a_max:
+            for i in range(3):
+                pull[i] *= a_max / size
+    for i in range(m):
+        s = (sp[13 + i] if not (complying and i < 3) else curvature[i]) - pull[i]
+        for k in range(6):
+            s -= gains[i, 6 + k] * de[k]
         F_m[i] = s
     if complying:
         # The selection on F_m: Omega_n F_m in the normal directions, damping in the free ones.
@@ -235,11 +248,6 @@ def operational_law(A, b_minus_g, J, h, position, R, q, dq, sp, gains, m, postur
                 free = (1.0 if i == k else 0.0) - projector[i, k]
                 s += projector[i, k] * stiff[k] - free_kv * free * xdot[k]
             F_m[i] = s
-    if a_max > 0.0:
-        size = math.sqrt(F_m[0] * F_m[0] + F_m[1] * F_m[1] + F_m[2] * F_m[2])
-        if size > a_max:
-            for i in range(3):
-                F_m[i] *= a_max / size
     # eq. (17): F = Lambda F_m + mu - p
     for i in range(m):
         s = mu[i] - p[i]

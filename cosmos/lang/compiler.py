@@ -880,21 +880,28 @@ class Compiler:
         self._add(P.Forget(self.location(st.pos), st.name))
 
     def _check_obstacles(self, point: np.ndarray, st: S.Stmt) -> None:
-        """A target inside an obstacle or its margin is an error (obstacles known statically)."""
+        """A target inside an obstacle or its margin is an error (obstacles known statically).
+
+        The tool point is the end of the hand's capsule: at the target the hand reaches its
+        radius further, and within the margin the field would hold it off the target.
+        """
         if not self.obstacles:
             return
         from cosmos.control import geometry  # compiled code: only for programs with obstacles
 
+        hand = max((c.radius for c in self.robot.capsules if c.end == "tool"), default=0.0)
         for name, row in self.obstacles.items():
             if row is None:
                 continue
             distance, _ = geometry.signed_distance(row, point)
             margin = float(row[shapes.MARGIN])
-            if distance < margin:
+            if distance - hand < margin:
                 where = "inside obstacle" if distance < 0 else \
                     f"{distance * 1e3:.0f} mm from obstacle"
-                raise self._error(f"target {self._show(point)} is {where} '{name}', within "
-                                  f"its margin of {margin * 1e3:.0f} mm", st.pos)
+                raise self._error(
+                    f"target {self._show(point)} is {where} '{name}': the hand (radius "
+                    f"{hand * 1e3:.0f} mm) would be within its margin of {margin * 1e3:.0f} mm",
+                    st.pos)
 
     # -- kinematics -----------------------------------------------------------------------
     def _pose_at(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
