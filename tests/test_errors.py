@@ -110,8 +110,9 @@ CASES = [
     ("target inside an obstacle", "AVOID BOX crate CENTER (0.6, 0, 0.4) SIZE (0.2, 0.2, 0.2)\n"
      "MOVE TO (0.6, 0, 0.45)\n", 2, 1, "is inside obstacle 'crate'"),
     ("target near a shifted obstacle",
-     "AVOID SPHERE ball CENTER (0.5, 0.4, 0.4) RADIUS 0.05\nSHIFT ball TO (0.55, 0.1, 0.45) IN 2 S\n"
-     "MOVE TO (0.55, 0.1, 0.40)\n", 3, 1, "obstacle 'ball'"),
+     "AVOID SPHERE ball CENTER (0.5, 0.4, 0.4) RADIUS 0.05\n"
+     "SHIFT ball TO (0.55, 0.1, 0.45) IN 2 S\nMOVE TO (0.55, 0.1, 0.40)\n", 3, 1,
+     "obstacle 'ball'"),
     ("non-positive radius", "AVOID SPHERE ball CENTER (0.5, 0, 0.4) RADIUS 0\n", 1, 47,
      "RADIUS must be more than 0"),
     ("non-positive box size", "AVOID BOX b CENTER (0.5, 0, 0.1) SIZE (0.2, -0.1, 0.2)\n", 1, 39,
