@@ -69,6 +69,21 @@ def build_parser() -> argparse.ArgumentParser:
 
     check = commands.add_parser("check", help="parse and compile a program; report every error")
     check.add_argument("program", help="the program file, or - for standard input")
+
+    repl = commands.add_parser("repl", help="type statements: the arm runs them as they come")
+    repl.add_argument("--view", action="store_true", help="show the arm in a web 3D view")
+    repl.add_argument("--host", default="127.0.0.1",
+                      help="the address the view listens on (default 127.0.0.1, this machine)")
+    repl.add_argument("--servo-rate", metavar="HZ", type=_rate, default=1000.0,
+                      help="servo rate [Hz] (default 1000)")
+    repl.add_argument("--history", metavar="FILE",
+                      help="where the typed lines are kept (default ~/.cosmos_history)")
+
+    plot = commands.add_parser("plot", help="plot a trace: tool path, tracking error, torques, "
+                               "clearance")
+    plot.add_argument("trace", help="a trace CSV written by cosmos run --trace")
+    plot.add_argument("-o", "--output", metavar="OUT.png", help="the image (default: the trace's "
+                      "name with .png)")
     return parser
 
 
@@ -207,6 +222,21 @@ def _run(args: argparse.Namespace, stdin: TextIO, stdout: TextIO, stderr: TextIO
     return status
 
 
+def _repl(args: argparse.Namespace, stdin: TextIO, stdout: TextIO, stderr: TextIO) -> int:
+    from cosmos.repl import run_repl
+
+    return run_repl(args, stdin, stdout, stderr)
+
+
+def _plot(args: argparse.Namespace, stdin: TextIO, stdout: TextIO, stderr: TextIO) -> int:
+    from cosmos.plot import plot_trace
+
+    output = args.output or str(Path(args.trace).with_suffix(".png"))
+    plot_trace(args.trace, output)
+    stdout.write(f"{output}\n")
+    return OK
+
+
 def main(argv: Sequence[str] | None = None, *, stdin: TextIO | None = None,
          stdout: TextIO | None = None, stderr: TextIO | None = None) -> int:
     """Run the command line; returns the exit status."""
@@ -218,7 +248,7 @@ def main(argv: Sequence[str] | None = None, *, stdin: TextIO | None = None,
     if args.command is None:
         parser.print_help(stderr)
         return BAD_PROGRAM
-    handler = {"run": _run, "check": _check}[args.command]
+    handler = {"run": _run, "check": _check, "repl": _repl, "plot": _plot}[args.command]
     try:
         return handler(args, stdin, stdout, stderr)
     except ProgramErrors as errors:
