@@ -31,6 +31,10 @@ class ArgumentError(CosmosError, ValueError):
         super().__init__(f"{argument}: expected {expected}, got {got}")
 
 
+class Interrupted(CosmosError):
+    """The running statement was asked to stop (Ctrl-C in the REPL)."""
+
+
 class SimulationError(CosmosError):
     """The simulated arm reached a state it cannot continue from (NaN, infinite, blown up)."""
 

@@ -21,7 +21,7 @@ import pinocchio as pin
 from cosmos.control import TaskMode, geometry, shapes
 from cosmos.control import orientation as ori
 from cosmos.control.shapes import MARGIN
-from cosmos.errors import CosmosError, ExecutionError, SimulationError
+from cosmos.errors import CosmosError, ExecutionError, Interrupted, SimulationError
 from cosmos.plan import plan as P
 from cosmos.plan.trajectory import ArcPath, CartesianLine, JointMove, ViaPath
 from cosmos.robot.workspace import Workspace
@@ -129,11 +129,15 @@ class Interpreter:
             handler(self, step)
         except ExecutionError:
             raise
+        except Interrupted:
+            self.hold_where_it_is()
+            raise ExecutionError(f"interrupted at t = {self.loop.t:.3f} s; the arm holds where "
+                                 "it is", step.location) from None
         except SimulationError as error:
-            self._hold_here()
+            self.hold_where_it_is()
             raise ExecutionError(str(error), step.location) from None
         except CosmosError as error:
-            self._hold_here()
+            self.hold_where_it_is()
             raise ExecutionError(str(error), step.location) from None
 
     def hold_for(self, duration: float) -> None:
@@ -369,7 +373,7 @@ class Interpreter:
             self.loop.mode = self.mode
             self.loop.setpoint.hold(self.hold.position, self.hold.orientation)
 
-    def _hold_here(self) -> None:
+    def hold_where_it_is(self) -> None:
         """After a failure: hold the pose the arm is in now, at rest."""
         try:
             position, orientation = self.here()

@@ -145,6 +145,43 @@ class Compiler:
             raise ProgramErrors(self.errors)
         return P.Plan(tuple(self.steps), self.program.file, self.slots, self.motion_time)
 
+    def compile_more(self, program: S.Program) -> P.Plan:
+        """Compile more statements after those compiled so far (the REPL's way).
+
+        Names, settings and the followed pose carry over from the earlier statements; the
+        plan returned holds only the new steps. If the new statements have an error, none of
+        them takes effect (their names and settings are rolled back) and
+        :class:`ProgramErrors` is raised with every error found in them.
+
+        Args:
+            program: the new statements; its ``source`` is the text their positions refer to.
+        """
+        saved = (dict(self.names), dict(self.obstacles), self.slots, self.speed, self.tool,
+                 self.complying, self.position, self.orientation, self.motion_time)
+        start, errors_before = len(self.steps), len(self.errors)
+        self.program = program
+        self.lines = program.source.splitlines()
+        self._seen_errors.clear()
+        self._block(program.statements)
+        new_errors = self.errors[errors_before:]
+        if new_errors:
+            del self.steps[start:]
+            del self.errors[errors_before:]
+            (self.names, self.obstacles, self.slots, self.speed, self.tool, self.complying,
+             self.position, self.orientation, self.motion_time) = saved
+            new_errors.sort(key=lambda e: (e.line or 0, e.column or 0))
+            raise ProgramErrors(new_errors)
+        return P.Plan(tuple(self.steps[start:]), program.file, self.slots,
+                      self.motion_time - saved[-1])
+
+    def forget_pose(self) -> None:
+        """Stop following the arm's pose: from now on, relative targets are checked at run time.
+
+        For the REPL, after a failure or an interruption left the arm elsewhere.
+        """
+        self.position = None
+        self.orientation = None
+
     def _block(self, statements: tuple[S.Stmt, ...]) -> int:
         """Compile statements in order; returns how many errors they produced."""
         before = len(self.errors)

@@ -863,3 +863,55 @@ def _placeholder(text: _Source, line: int) -> list[_Item]:
 def _parser() -> _Parser:
     """The parser, built on first use and kept for the process."""
     return _Parser()
+
+
+class Expected(NamedTuple):
+    """What may come next on a line: for completion.
+
+    Attributes:
+        keywords: the keywords that may come next, upper-case.
+        name: True if a name may come next.
+        unit: True if a unit may come next.
+    """
+
+    keywords: tuple[str, ...]
+    name: bool
+    unit: bool
+
+
+def expected_after(line: str) -> Expected | None:
+    """What the grammar accepts after the text ``line`` (one statement's beginning).
+
+    Lark's interactive parser is fed the line's tokens and asked which terminals it accepts
+    next. None if the text is already not a valid beginning.
+
+    Args:
+        line: the beginning of a statement, up to where something is to be completed.
+    """
+    parser = _parser()
+    try:
+        interactive = parser.lark.parse_interactive(line)
+        interactive.exhaust_lexer()
+        accepted = interactive.accepts()
+    except LarkError:
+        return None
+    except _NodeError:
+        return None
+    keywords = tuple(sorted(parser.words[name] for name in accepted
+                            if name in parser.keyword_types))
+    return Expected(keywords, "NAME" in accepted, "UNIT" in accepted)
+
+
+def open_blocks(text: str) -> int:
+    """How many REPEAT or DEFINE blocks the text opens and does not close (for the REPL)."""
+    depth = 0
+    for line in text.splitlines():
+        words = line.split("#", 1)[0].split()
+        if not words:
+            continue
+        first = words[0].upper()
+        if first in ("REPEAT", "DEFINE"):
+            depth += 1
+        elif first == "END":
+            depth -= 1
+    return depth
