@@ -161,3 +161,34 @@ def test_a_wall_that_blocks_the_way_is_a_runtime_error_naming_it():
     assert "held back by obstacle 'wall'" in message and "mm)" in message
     assert clearance > 0.0  # stopped by the field, not pushed through
     assert position[1] < 0.0  # on the near side of the wall
+
+
+def test_the_reported_clearance_is_the_exact_least_distance():
+    """Near or far, the clearance is the least capsule-to-surface distance, not a bound."""
+    import pinocchio as pin
+
+    from cosmos.control import shapes
+    from cosmos.control._avoid import nearest_on_segment
+    from cosmos.control.setpoint import SetPoint, TaskMode
+
+    loop = simulated_loop()
+    controller = loop.controller
+    rows = [shapes.obstacle_row("sphere", (0.7, -0.3, 0.6), radius=0.05),
+            shapes.obstacle_row("cylinder", (0.3, 0.4, 0.0), radius=0.04, length=0.9),
+            shapes.obstacle_row("box", (0.5, 0.2, 1.1), size=(0.2, 0.1, 0.1)),
+            shapes.obstacle_row("cone", (0.6, 0.0, 0.3), axis=(0, 0, -1), angle=0.3, length=0.2)]
+    for i, row in enumerate(rows):
+        controller.obstacles.add(f"o{i}", row)
+    rng = np.random.default_rng(5)
+    model, data = controller.robot.model, controller.robot.model.createData()
+    setpoint = SetPoint(6)
+    for _ in range(30):
+        q = rng.uniform(controller.robot.lower + 0.3, controller.robot.upper - 0.3)
+        controller.command(q, np.zeros(6), setpoint, TaskMode.JOINT)
+        pin.framesForwardKinematics(model, data, q)
+        truth = min(
+            nearest_on_segment(row, data.oMf[model.getFrameId(c.start)].translation,
+                               data.oMf[model.getFrameId(c.end)].translation, np.zeros(3))[0]
+            - c.radius
+            for row in rows for c in controller.robot.spec.capsules if c.protected)
+        assert controller.clearance == pytest.approx(truth, abs=1e-9)

@@ -207,7 +207,9 @@ def obstacles(t, rows, count, frames, capsules, radii, J, A, eta, max_inertia, t
         nearest: output (c, k): each capsule's clearance to each obstacle [m].
 
     Returns:
-        The smallest clearance [m] between any capsule and any active obstacle (inf if none).
+        The smallest clearance [m] between any capsule and any active obstacle (inf if none),
+        exact (``nearest`` holds exact values for the pairs within their margin and for the
+        nearest pair; the others may be lower bounds).
     """
     n = A.shape[0]
     smallest = math.inf
@@ -223,7 +225,7 @@ def obstacles(t, rows, count, frames, capsules, radii, J, A, eta, max_inertia, t
     B = np.empty((n, 3))
     S = np.empty((3, 3))
     Lp = np.empty((3, 3))
-    best_o, best_c = -1, -1
+    exact = np.zeros((capsules.shape[0], count), dtype=np.bool_)  # nearest[c, o] not a bound
     for o in range(count):
         row = rows[o]
         geometry.place(row, t)
@@ -234,10 +236,9 @@ def obstacles(t, rows, count, frames, capsules, radii, J, A, eta, max_inertia, t
             d, s = closed_form(row, a, b, point, normal)
             if s < 0.0 and d - radii[c] < margin:  # d is a lower bound: search if it may
                 d, s = search_segment(row, a, b, point, normal)  # be within the margin
+            exact[c, o] = s >= 0.0
             clearance = d - radii[c]
             nearest[c, o] = clearance
-            if clearance < smallest:
-                smallest, best_o, best_c = clearance, o, c
             if clearance >= margin:
                 continue
             rho = max(clearance, RHO_MIN)
@@ -273,11 +274,21 @@ def obstacles(t, rows, count, frames, capsules, radii, J, A, eta, max_inertia, t
                         force += Lp[i, j] * push * normal[j]
                     acc += Jp[i, k] * force
                 tau[k] += acc  # Gamma = J_p^T Lambda_p F*
-    if best_o >= 0 and smallest >= rows[best_o, geometry.MARGIN]:
-        # Far from everything: the clearance reported is still the exact one.
-        c = best_c
-        d, _ = nearest_on_segment(rows[best_o], frames[capsules[c, 0]], frames[capsules[c, 1]],
-                                  normal)
-        smallest = d - radii[c]
-        nearest[c, best_o] = smallest
+    # The smallest clearance, exact: search the pairs known only by a bound, lowest bound
+    # first, while a bound is below the least exact clearance found (branch and bound).
+    while True:
+        smallest = math.inf
+        lowest, lo_c, lo_o = math.inf, -1, -1
+        for o in range(count):
+            for c in range(capsules.shape[0]):
+                if exact[c, o]:
+                    smallest = min(smallest, nearest[c, o])
+                elif nearest[c, o] < lowest:
+                    lowest, lo_c, lo_o = nearest[c, o], c, o
+        if lo_c < 0 or lowest >= smallest:
+            break
+        d, _ = nearest_on_segment(rows[lo_o], frames[capsules[lo_c, 0]],
+                                  frames[capsules[lo_c, 1]], normal)
+        nearest[lo_c, lo_o] = d - radii[lo_c]
+        exact[lo_c, lo_o] = True
     return smallest

@@ -1,0 +1,143 @@
+"""``cosmos plot``: the image of a real run's trace, and the errors for what is not a trace."""
+
+from __future__ import annotations
+
+import io
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from matplotlib.image import imread
+
+from cosmos.cli import main
+from cosmos.errors import CosmosError
+from cosmos.observers.trace import columns, read_trace
+from cosmos.plot import plot_trace
+
+PLAIN = "MOVE BY (0, 0.05, 0) IN 0.5 S\nWAIT 0.2 S\n"
+AVOID = "AVOID SPHERE ball CENTER (0.55, 0.1, 0.45) RADIUS 0.03\n" + PLAIN
+
+# The colours of each panel's data (matplotlib's tab palette), RGB in [0, 1].
+BLUE, PURPLE, RED, BROWN = (0.122, 0.467, 0.706), (0.580, 0.404, 0.741), \
+    (0.839, 0.153, 0.157), (0.549, 0.337, 0.294)
+GREY_TEXT = (0.4, 0.4, 0.4)  # the "no obstacles" note
+
+
+def cosmos(*args: str, cwd: Path) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "cosmos", *args], cwd=cwd, capture_output=True,
+                          text=True, timeout=120)
+
+
+@pytest.fixture(scope="module")
+def traces(tmp_path_factory) -> dict[str, Path]:
+    """Traces of two tiny programs, without and with an obstacle, run through the CLI."""
+    folder = tmp_path_factory.mktemp("plot")
+    paths = {}
+    for name, source in (("plain", PLAIN), ("avoid", AVOID)):
+        (folder / f"{name}.cos").write_text(source)
+        result = cosmos("run", f"{name}.cos", "--trace", f"{name}.csv", cwd=folder)
+        assert result.returncode == 0, result.stderr
+        paths[name] = folder / f"{name}.csv"
+    return paths
+
+
+def panels(png: Path) -> list[np.ndarray]:
+    """The image's four horizontal bands, one per panel, inside the plotting columns (RGB)."""
+    image = imread(png)
+    height, width = image.shape[:2]
+    edges = np.linspace(0.04 * height, 0.97 * height, 5).astype(int)
+    return [image[top:bottom, int(0.08 * width):int(0.85 * width), :3]
+            for top, bottom in zip(edges[:-1], edges[1:], strict=True)]
+
+
+def pixels_of(band: np.ndarray, colour: tuple[float, float, float]) -> int:
+    return int(np.sum(np.all(np.abs(band - colour) < 0.04, axis=-1)))
+
+
+def check_image(png: Path) -> list[np.ndarray]:
+    image = imread(png)
+    assert image.ndim == 3 and image.shape[2] in (3, 4)
+    height, width = image.shape[:2]
+    assert 1000 <= width <= 2400 and 800 <= height <= 1800
+    bands = panels(png)
+    for band in bands:
+        ink = np.any(band < 0.9, axis=-1).mean()
+        assert 0.005 < ink < 0.5  # something drawn, not a filled block
+        assert len(np.unique((band * 255).astype(np.uint8).reshape(-1, 3), axis=0)) > 20
+    return bands
+
+
+def test_plot_of_a_run_draws_four_panels(traces, tmp_path):
+    png = tmp_path / "plain.png"
+    result = cosmos("plot", str(traces["plain"]), "-o", str(png), cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == str(png)
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    path, error, torque, clearance = check_image(png)
+    assert pixels_of(path, BLUE) > 200  # x and xd
+    assert pixels_of(error, PURPLE) > 200
+    assert pixels_of(torque, RED) > 200  # the limit lines at +-1
+    assert pixels_of(clearance, BROWN) == 0  # no clearance curve...
+    assert pixels_of(clearance, GREY_TEXT) > 20  # ...but the "no obstacles" note
+
+
+def test_plot_with_an_obstacle_draws_the_clearance_and_names_the_image_after_the_trace(traces):
+    trace = traces["avoid"]
+    assert np.all(np.isfinite(read_trace(trace)["clearance"]))
+    result = cosmos("plot", trace.name, cwd=trace.parent)  # no -o: the trace's name, .png
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == "avoid.png"
+    *_, clearance = check_image(trace.parent / "avoid.png")
+    assert pixels_of(clearance, BROWN) > 200
+    assert pixels_of(clearance, RED) > 200  # the contact line at 0
+
+
+def test_plot_trace_returns_the_image_s_path_and_marks_many_lines(traces, tmp_path):
+    data = read_trace(traces["plain"])
+    data["line"] = 1 + np.arange(len(data["t"])) // 10  # a new line every 10 ticks: 70 changes
+    names = list(data)
+    synthetic = tmp_path / "many.csv"
+    np.savetxt(synthetic, np.column_stack([data[n] for n in names]), delimiter=",",
+               header=",".join(names), comments="", fmt="%.6f")
+    out = plot_trace(synthetic, tmp_path / "many.png")
+    assert out == tmp_path / "many.png"
+    check_image(out)
+
+
+def test_missing_trace_is_an_error_not_a_traceback(tmp_path):
+    result = cosmos("plot", "nowhere.csv", cwd=tmp_path)
+    assert result.returncode == 2
+    assert "cosmos: error: cannot read 'nowhere.csv'" in result.stderr
+    assert "No such file" in result.stderr
+    assert "Traceback" not in result.stderr
+    assert not (tmp_path / "nowhere.png").exists()
+
+
+@pytest.mark.parametrize(("content", "words"), [
+    ("a,b,c\n1,2,3\n", "is not a COSMOS trace: its header is 'a,b,c'"),
+    ("", "is not a COSMOS trace: its first line is empty"),
+    (",".join(columns(6)) + "\n", "is an empty trace: it has a header and no rows"),
+    (",".join(columns(6)) + "\n\n", "is an empty trace"),
+    (",".join(columns(6)) + "\n" + ",".join(["0"] * 34) + "\n1,2,3\n",
+     "is not a COSMOS trace: line 3 has 3 columns where the header has 34"),
+    (",".join(columns(6)) + "\n1,2,3\n",
+     "is not a COSMOS trace: its rows do not have the 34 columns of its header"),
+])
+def test_what_is_not_a_trace_exits_2_naming_the_file(tmp_path, content, words):
+    bad = tmp_path / "bad.csv"
+    bad.write_text(content)
+    stdout, stderr = io.StringIO(), io.StringIO()
+    assert main(["plot", str(bad), "-o", str(tmp_path / "bad.png")], stdout=stdout,
+                stderr=stderr) == 2
+    assert stderr.getvalue().startswith(f"cosmos: error: '{bad}' {words}")
+    assert stdout.getvalue() == ""
+    assert not (tmp_path / "bad.png").exists()
+    with pytest.raises(CosmosError, match="bad.csv"):
+        plot_trace(bad, tmp_path / "bad.png")
+
+
+def test_an_image_that_cannot_be_written_is_an_error(traces, tmp_path):
+    with pytest.raises(CosmosError, match=r"cannot write '.*missing.*plain\.png'"):
+        plot_trace(traces["plain"], tmp_path / "missing" / "plain.png")
