@@ -64,8 +64,17 @@ def build_parser() -> argparse.ArgumentParser:
                      help="pace the simulation to the wall clock")
     run.add_argument("--stats", action="store_true",
                      help="at the end, print the simulated time, the wall time and their ratio")
-    run.add_argument("--view", action="store_true", help="show the arm in a web 3D view")
-    run.add_argument("--record", metavar="OUT.html", help="record the run as a 3D animation")
+    run.add_argument("--view", action="store_true",
+                     help="show the run in a web 3D view (paced in real time)")
+    run.add_argument("--record", metavar="OUT.html",
+                     help="record the run as a 3D animation in one HTML file")
+    run.add_argument("--host", default="127.0.0.1",
+                     help="the address the view listens on (default 127.0.0.1, this machine)")
+    run.add_argument("--port", type=int, default=None,
+                     help="the view's port (default: the first free one from 7000)")
+    run.add_argument("--view-wait", metavar="S", type=float, default=10.0,
+                     help="with --view, wait up to S seconds for a browser to open the page "
+                     "before the program starts (default 10; 0: start at once)")
 
     check = commands.add_parser("check", help="parse and compile a program; report every error")
     check.add_argument("program", help="the program file, or - for standard input")
@@ -168,10 +177,6 @@ def _check(args: argparse.Namespace, stdin: TextIO, stdout: TextIO, stderr: Text
 
 
 def _run(args: argparse.Namespace, stdin: TextIO, stdout: TextIO, stderr: TextIO) -> int:
-    if args.view or args.record:
-        option = "--view" if args.view else "--record"
-        stderr.write(f"cosmos: error: {option} is not available in this version yet\n")
-        return BAD_PROGRAM
     source, file = read_program(args.program, stdin)
     plan = compile_source(source, file, args.servo_rate)
 
@@ -191,12 +196,33 @@ def _run(args: argparse.Namespace, stdin: TextIO, stdout: TextIO, stderr: TextIO
                          f"{error.strerror or error}\n")
             return BAD_PROGRAM
         loop.observers.append(trace)
+    view = None
+    if args.view or args.record:
+        from cosmos.observers.view import View
+
+        try:
+            view = View(loop.controller.robot, serve=args.view, host=args.host, port=args.port,
+                        record=args.record)
+        except CosmosError:
+            if trace:
+                trace.close()
+            raise
+        if view.url:
+            stderr.write(f"view: {view.url}\n")
+            stderr.flush()
+        loop.observers.append(view)
     loop.observers.append(progress)
-    if args.realtime:
+    if args.realtime or args.view:
         loop.observers.append(RealTimePacer())
     interpreter = Interpreter(loop, stdout=stdout)
     start = time.perf_counter()
     try:
+        if view is not None and view.url and args.view_wait > 0:
+            stderr.write(f"view: the program starts when a browser opens the page, or in "
+                         f"{args.view_wait:g} s\n")
+            stderr.flush()
+            view.wait_for_browser(args.view_wait)
+            start = time.perf_counter()
         interpreter.run(plan)
         if trace:
             loop.settle_observation()
@@ -215,6 +241,10 @@ def _run(args: argparse.Namespace, stdin: TextIO, stdout: TextIO, stderr: TextIO
         progress.close()
         if trace:
             trace.close()
+        if view is not None:
+            view.close()
+            if args.record:
+                stderr.write(f"view: the run is recorded in {args.record}\n")
     wall = time.perf_counter() - start
     if progress.enabled or args.stats:
         stderr.write(f"{file}: {loop.t:.3f} s simulated in {wall:.2f} s "

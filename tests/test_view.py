@@ -1,0 +1,373 @@
+"""The 3D view: live in a real headless Chromium, a recording opened from disk, the server's
+addresses, and its errors.
+
+The browser tests need Debian's ``chromium`` (``apt-get install -y chromium``; ``.ci/run``
+installs it): without it they fail, they do not skip. WebGL runs on SwiftShader, in software.
+
+Run as a script, this module saves the README's picture of the view::
+
+    python tests/test_view.py docs/images/view.png
+"""
+
+from __future__ import annotations
+
+import base64
+import io
+import os
+import queue
+import re
+import shutil
+import socket
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+import umsgpack
+from PIL import Image
+
+from cosmos.observers.view import View, ViewError
+
+PROGRAMS = Path(__file__).resolve().parents[1] / "programs"
+CHROMIUM_ARGS = ["--headless=new", "--no-sandbox", "--use-angle=swiftshader",
+                 "--enable-unsafe-swiftshader", "--disable-background-networking",
+                 "--disable-component-update", "--no-first-run", "--disable-sync"]
+LINKS = ["column", "upper_arm", "elbow", "forearm", "hand"]
+
+#: Every node under /meshcat in the page's scene tree: path -> three.js type.
+SCENE_JS = """() => {
+    const root = viewer.scene_tree.children["meshcat"];
+    const out = {};
+    const walk = (node, path) => {
+        out[path] = node.object.type;
+        for (const [name, child] of Object.entries(node.children)) walk(child, path + "/" + name);
+    };
+    if (root !== undefined) walk(root, "");
+    return out;
+}"""
+
+#: The world matrix of a node, by its path under /meshcat.
+MATRIX_JS = """(path) => {
+    let node = viewer.scene_tree.children["meshcat"];
+    for (const name of path.split("/")) node = node.children[name];
+    node.object.updateMatrixWorld(true);
+    return Array.from(node.object.matrixWorld.elements);
+}"""
+
+#: Whether a node and its parents are visible, by its path under /meshcat.
+VISIBLE_JS = """(path) => {
+    let node = viewer.scene_tree.children["meshcat"];
+    for (const name of path.split("/")) node = node.children[name];
+    return node.object.visible;
+}"""
+
+
+def chromium() -> str:
+    """Debian's chromium, or the test fails saying how to get it."""
+    path = shutil.which("chromium") or "/usr/bin/chromium"
+    if not os.access(path, os.X_OK):
+        pytest.fail("the view's browser tests need Debian's chromium: apt-get install -y "
+                    "chromium (.ci/run installs it)")
+    return path
+
+
+@pytest.fixture(scope="module")
+def browser() -> Iterator:
+    from playwright.sync_api import sync_playwright
+
+    executable = chromium()
+    with sync_playwright() as playwright:
+        instance = playwright.chromium.launch(executable_path=executable, args=CHROMIUM_ARGS)
+        try:
+            yield instance
+        finally:
+            instance.close()
+
+
+def cosmos(*args: str, cwd: Path, **options) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "cosmos", *args], cwd=cwd, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, **options)
+
+
+def lines_of(stream) -> queue.Queue:
+    """A queue that a thread fills with ``stream``'s lines (None at its end)."""
+    lines: queue.Queue = queue.Queue()
+
+    def pump() -> None:
+        for line in stream:
+            lines.put(line)
+        lines.put(None)
+
+    threading.Thread(target=pump, daemon=True).start()
+    return lines
+
+
+def wait_for_url(lines: queue.Queue, timeout: float = 30.0) -> tuple[str, list[str]]:
+    """The URL the run printed as ``view: URL``, and what it printed before."""
+    seen = []
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            line = lines.get(timeout=deadline - time.monotonic())
+        except queue.Empty:
+            break
+        if line is None:
+            break
+        seen.append(line)
+        found = re.match(r"view: (http://\S+)", line)
+        if found:
+            return found[1], seen
+    pytest.fail(f"no 'view: URL' line from cosmos run --view; it wrote {''.join(seen)!r}")
+
+
+def open_page(browser, url: str):
+    page = browser.new_page(viewport={"width": 960, "height": 640})
+    errors: list[str] = []
+    page.on("pageerror", lambda error: errors.append(str(error)))
+    page.goto(url)
+    page.wait_for_function(
+        "() => typeof viewer !== 'undefined' && viewer.scene_tree.children['meshcat'] "
+        "!== undefined && viewer.scene_tree.children['meshcat'].children['obstacles'] "
+        "!== undefined", timeout=20_000)
+    page.errors = errors
+    return page
+
+
+def assert_scene(scene: dict) -> None:
+    """The arm's links, its joints, and the obstacle 'post' with its margin, are drawn."""
+    for link in LINKS:
+        assert scene.get(f"/arm/{link}/<object>") == "Mesh", sorted(scene)
+    assert sum(path.startswith("/arm/joint_") and path.endswith("<object>")
+               for path in scene) == 5
+    assert scene.get("/obstacles/post/body/<object>") == "Mesh", sorted(scene)
+    assert scene.get("/obstacles/post/margin/<object>") == "Mesh"
+
+
+def assert_not_blank(png: bytes) -> None:
+    """The canvas holds the arm (light grey pixels) and the post (red), not only the sky."""
+    pixels = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
+    r, g, b = pixels[..., 0], pixels[..., 1], pixels[..., 2]
+    grey = (abs(r - g) < 20) & (abs(g - b) < 30) & (r > 110)  # the links' colour, lit
+    red = (r > 120) & (r > g + 60) & (r > b + 60)  # the post
+    colours = len(np.unique(pixels.reshape(-1, 3), axis=0))
+    assert grey.mean() > 0.01, f"the arm is not visible: {grey.mean():.2%} grey pixels"
+    assert red.mean() > 0.002, f"the post is not visible: {red.mean():.2%} red pixels"
+    assert colours > 500, f"the canvas looks blank: {colours} colours"
+
+
+def canvas_png(page) -> bytes:
+    return page.locator("canvas").first.screenshot()
+
+
+def test_live_view_in_chromium(browser, tmp_path: Path) -> None:
+    run = cosmos("run", str(PROGRAMS / "avoid_cylinder.cos"), "--view", "--view-wait", "30",
+                 cwd=tmp_path)
+    try:
+        url, _ = wait_for_url(lines_of(run.stderr))
+        assert url.startswith("http://127.0.0.1:")
+        page = open_page(browser, url)  # the program starts when the page connects
+        time.sleep(0.3)
+        assert_scene(page.evaluate(SCENE_JS))
+        first = np.array(page.evaluate(MATRIX_JS, "arm/forearm"))
+        time.sleep(0.7)
+        second = np.array(page.evaluate(MATRIX_JS, "arm/forearm"))
+        assert np.abs(second - first).max() > 0.01, "the arm did not move in the view"
+        png = canvas_png(page)
+        (tmp_path / "view.png").write_bytes(png)
+        assert_not_blank(png)
+        assert not page.errors
+        page.close()
+        stdout, _ = run.communicate(timeout=60)
+        assert run.returncode == 0
+        assert "clear of the post" in stdout
+    finally:
+        if run.poll() is None:
+            run.kill()
+            run.wait()
+
+
+def recording(tmp_path: Path, program: str = "avoid_cylinder") -> Path:
+    out = tmp_path / f"{program}.html"
+    run = subprocess.run([sys.executable, "-m", "cosmos", "run", str(PROGRAMS / f"{program}.cos"),
+                          "--record", str(out)], cwd=tmp_path, capture_output=True, text=True,
+                         timeout=120)
+    assert run.returncode == 0, run.stderr
+    assert "view: http" not in run.stderr  # a recording needs no server
+    return out
+
+
+def test_recording_replays_from_disk(browser, tmp_path: Path) -> None:
+    out = recording(tmp_path)
+    assert out.stat().st_size < 3_000_000
+    page = open_page(browser, out.as_uri())
+    assert_scene(page.evaluate(SCENE_JS))
+    duration = page.evaluate("() => { viewer.animator.pause(); return viewer.animator.duration; }")
+    assert 3.0 < duration < 3.6  # the program's 3.4 s
+    poses = {}
+    for t in (0.2, 1.0, 2.0):
+        page.evaluate("(t) => viewer.animator.seek(t)", t)
+        poses[t] = np.array(page.evaluate(MATRIX_JS, "arm/forearm"))
+    assert np.abs(poses[1.0] - poses[0.2]).max() > 0.01
+    assert np.abs(poses[2.0] - poses[1.0]).max() > 0.01
+    shown = []
+    for t in np.arange(0.0, duration, 0.1):
+        page.evaluate("(t) => viewer.animator.seek(t)", float(t))
+        shown.append(page.evaluate(VISIBLE_JS, "force"))
+    assert not shown[0] and any(shown), "the PUSH arrow is not shown during the push"
+    page.evaluate("(t) => viewer.animator.seek(t)", 2.8)
+    drawn(page)
+    png = canvas_png(page)
+    (tmp_path / "recording.png").write_bytes(png)
+    assert_not_blank(png)
+    assert not page.errors
+    page.close()
+
+
+def animation_of(html: Path) -> list[dict]:
+    """The decoded ``set_animation`` command of a recording."""
+    text = html.read_text(encoding="utf-8")
+    listing = text[text.rindex("for (const text of [") :].split("]) {")[0]
+    blobs = re.findall(r'"([A-Za-z0-9+/=]+)"', listing)
+    commands = [umsgpack.unpackb(base64.b64decode(blob)) for blob in blobs]
+    return next(c for c in commands if c["type"] == "set_animation")["animations"]
+
+
+def test_recording_follows_a_moving_obstacle_and_forget(tmp_path: Path) -> None:
+    clips = {a["path"]: {t["name"]: t["keys"] for t in a["clip"]["tracks"]}
+             for a in animation_of(recording(tmp_path, "moving_obstacle"))}
+    ball = clips["/meshcat/obstacles/ball"]
+    y = np.array([k["value"][1] for k in ball[".position"]])
+    assert y[0] == pytest.approx(-0.45, abs=1e-3) and y[-1] == pytest.approx(0.30, abs=1e-3)
+    assert np.all(np.diff(y) >= -1e-6)  # the SHIFT moves it one way
+    visible = [(k["time"], k["value"]) for k in ball[".visible"]]
+    assert visible[0][1] is False and visible[1][1] is True  # it appears after the first move
+    assert visible[1][0] == pytest.approx(1.5, abs=0.1)
+    assert visible[-1][1] is False  # FORGET
+    forearm = np.array([k["value"] for k in clips["/meshcat/arm/forearm"][".position"]])
+    assert np.ptp(forearm, axis=0).max() > 0.05  # it gave way
+
+
+def listening_sockets(pid: int) -> list[tuple[str, int]]:
+    """The (address, port) of each TCP socket of process ``pid`` that listens."""
+    inodes = set()
+    for fd in Path(f"/proc/{pid}/fd").iterdir():
+        try:
+            target = os.readlink(fd)
+        except OSError:
+            continue
+        if target.startswith("socket:["):
+            inodes.add(target[8:-1])
+    found = []
+    for table, width in (("tcp", 8), ("tcp6", 32)):
+        for line in Path(f"/proc/net/{table}").read_text().splitlines()[1:]:
+            fields = line.split()
+            if fields[3] != "0A" or fields[9] not in inodes:  # 0A: LISTEN
+                continue
+            address, port = fields[1].split(":")
+            raw = bytes.fromhex(address)
+            # /proc writes each 32-bit word of the address in the host's byte order
+            words = b"".join(raw[i:i + 4][::-1] for i in range(0, len(raw), 4))
+            family = socket.AF_INET if width == 8 else socket.AF_INET6
+            found.append((socket.inet_ntop(family, words), int(port, 16)))
+    return found
+
+
+def other_addresses() -> set[str]:
+    """This machine's addresses that are not loopback."""
+    found = set()
+    try:
+        for info in socket.getaddrinfo(socket.gethostname(), None):
+            found.add(str(info[4][0]))
+    except OSError:
+        pass
+    if shutil.which("ip"):
+        listing = subprocess.run(["ip", "-o", "addr"], capture_output=True, text=True).stdout
+        found |= set(re.findall(r"inet6? ([0-9a-fA-F.:]+)/", listing))
+    return {a for a in found if not (a.startswith("127.") or a == "::1" or a.startswith("fe80"))}
+
+
+def test_the_server_listens_on_loopback_only(robot) -> None:
+    view = View(robot, serve=True)
+    try:
+        port = int(view.url.rsplit(":", 1)[1].split("/")[0])
+        sockets = listening_sockets(view.server_pid)
+        assert (("127.0.0.1", port)) in sockets
+        assert len(sockets) == 1, sockets  # the web server: the view feeds it through a pipe
+        assert all(address == "127.0.0.1" for address, _ in sockets), sockets
+        for address in other_addresses():
+            family = socket.AF_INET6 if ":" in address else socket.AF_INET
+            with socket.socket(family, socket.SOCK_STREAM) as probe:
+                probe.settimeout(2.0)
+                with pytest.raises(OSError):
+                    probe.connect((address, port))
+    finally:
+        view.close()
+    assert view._server.process.returncode is not None
+
+
+def test_host_option_widens_where_it_listens(robot) -> None:
+    with View(robot, serve=True, host="0.0.0.0") as view:
+        assert [address for address, _ in listening_sockets(view.server_pid)] == ["0.0.0.0"]
+
+
+def test_a_port_in_use_is_a_clear_error_not_a_hang(robot, tmp_path: Path) -> None:
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        start = time.monotonic()
+        with pytest.raises(ViewError, match=f"cannot listen on 127.0.0.1 port {port}: in use"):
+            View(robot, serve=True, port=port)
+        assert time.monotonic() - start < 10.0
+        run = cosmos("run", str(PROGRAMS / "avoid_cylinder.cos"), "--view", "--port", str(port),
+                     cwd=tmp_path)
+        _, stderr = run.communicate(timeout=60)
+    assert run.returncode == 2
+    assert f"cosmos: error: cannot listen on 127.0.0.1 port {port}: in use" in stderr
+    assert "Traceback" not in stderr
+
+
+def test_a_view_that_cannot_start_is_an_error(robot, tmp_path: Path) -> None:
+    with pytest.raises(ViewError, match="cannot listen on 192.0.2.254"):  # not this machine's
+        View(robot, serve=True, host="192.0.2.254")
+    with pytest.raises(ViewError, match="port must be 1 to 65535"):
+        View(robot, serve=True, port=70000)
+    with pytest.raises(ViewError, match="cannot write"):
+        View(robot, serve=False, record=tmp_path / "no" / "such" / "folder.html")
+    from cosmos.observers.view import _Server
+
+    with pytest.raises(ViewError, match="did not start within"):
+        _Server("127.0.0.1", None, timeout=0.01)
+
+
+def drawn(page) -> None:
+    """Wait until the page has drawn what it was last told (two animation frames)."""
+    page.evaluate("() => new Promise(done => requestAnimationFrame(() => "
+                  "requestAnimationFrame(done)))")
+
+
+def save_picture(path: Path) -> None:
+    """The README's picture: avoid_cylinder.cos past the post, complying, pushed (at 2.8 s)."""
+    import tempfile
+
+    from playwright.sync_api import sync_playwright
+
+    with tempfile.TemporaryDirectory() as folder, sync_playwright() as playwright:
+        out = recording(Path(folder))
+        instance = playwright.chromium.launch(executable_path=chromium(), args=CHROMIUM_ARGS)
+        try:
+            page = open_page(instance, out.as_uri())
+            page.evaluate("() => { viewer.animator.pause(); viewer.animator.seek(2.8); }")
+            drawn(page)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_bytes(canvas_png(page))
+        finally:
+            instance.close()
+
+
+if __name__ == "__main__":
+    save_picture(Path(sys.argv[1] if len(sys.argv) > 1 else "docs/images/view.png"))
