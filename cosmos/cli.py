@@ -1,4 +1,4 @@
-"""The ``cosmos`` command: run and check programs.
+"""The ``cosmos`` command: run and check programs, the REPL, plots, the EEDP approximations.
 
 Exit status (the language contract): 0 the program ran to its end; 1 a statement failed at
 run time; 2 the program has a syntax or compile error (nothing moved), or the command line
@@ -76,6 +76,14 @@ def build_parser() -> argparse.ArgumentParser:
                      help="with --view, wait up to S seconds for a browser to open the page "
                      "before the program starts (default 10; 0: start at once)")
 
+    run.add_argument("--eedp", choices=("exact", "table", "poly"), default="exact",
+                     help="where the end-effector dynamic parameters come from: computed "
+                     "exactly (default), a look-up table or polynomials (sections 9-11; "
+                     "made by `cosmos eedp fit`)")
+    run.add_argument("--eedp-file", metavar="FILE.npz",
+                     help="the fitted table or polynomials (default: those `cosmos eedp fit` "
+                     "writes, in ~/.cache/cosmos)")
+
     check = commands.add_parser("check", help="parse and compile a program; report every error")
     check.add_argument("program", help="the program file, or - for standard input")
 
@@ -93,7 +101,41 @@ def build_parser() -> argparse.ArgumentParser:
     plot.add_argument("trace", help="a trace CSV written by cosmos run --trace")
     plot.add_argument("-o", "--output", metavar="OUT.png", help="the image (default: the trace's "
                       "name with .png)")
+    eedp = commands.add_parser("eedp", help="the EEDP approximations of sections 9-11: fit "
+                               "them, compare them with the exact computation")
+    eedp_commands = eedp.add_subparsers(dest="eedp_command", metavar="ACTION",
+                                        parser_class=_Parser, required=True)
+    fit = eedp_commands.add_parser("fit", help="fit a look-up table or polynomials, to a file")
+    fit.add_argument("kind", choices=("table", "poly"))
+    fit.add_argument("--levels", type=_count(2, 16), default=8,
+                     help="table: values per coordinate (default 8, the paper's)")
+    fit.add_argument("--order", type=_count(1, 8), default=3,
+                     help="poly: the polynomials' order k (default 3, the paper's)")
+    fit.add_argument("--gravity-order", type=_count(1, 10), default=None,
+                     help="poly: the gravity EEDPs' order (default 6)")
+    fit.add_argument("--nodes", type=_count(2, 24), default=8,
+                     help="poly: nodes per coordinate of (q4, q5) (default 8)")
+    fit.add_argument("-o", "--output", metavar="FILE.npz",
+                     help="where (default ~/.cache/cosmos/eedp-KIND.npz)")
+    report = eedp_commands.add_parser("report", help="memory, accuracy, arithmetic, time and "
+                                      "closed-loop tracking of each source, beside the paper")
+    report.add_argument("--samples", type=_count(10, 100_000), default=1000,
+                        help="held-out configurations for the errors (default 1000)")
+    report.add_argument("--quick", action="store_true", help="leave out the closed loop")
     return parser
+
+
+def _count(low: int, high: int):  # noqa: ANN202
+    """An argparse type: an integer from ``low`` to ``high``."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a whole number, got '{text}'") from None
+        if not low <= value <= high:
+            raise argparse.ArgumentTypeError(f"must be {low} to {high}, got {value}")
+        return value
+    return parse
 
 
 def read_program(name: str, stdin: TextIO) -> tuple[str, str]:
@@ -179,6 +221,9 @@ def _check(args: argparse.Namespace, stdin: TextIO, stdout: TextIO, stderr: Text
 def _run(args: argparse.Namespace, stdin: TextIO, stdout: TextIO, stderr: TextIO) -> int:
     source, file = read_program(args.program, stdin)
     plan = compile_source(source, file, args.servo_rate)
+    from cosmos.eedp_report import load_source
+
+    eedp_source = load_source(args.eedp, args.eedp_file)  # before anything moves
 
     from cosmos.interp.interpreter import Interpreter
     from cosmos.observers.progress import Progress, RealTimePacer
@@ -186,6 +231,7 @@ def _run(args: argparse.Namespace, stdin: TextIO, stdout: TextIO, stderr: TextIO
     from cosmos.session import simulated_loop
 
     loop = simulated_loop(args.servo_rate)
+    loop.controller.set_source(eedp_source)
     progress = Progress(stderr)
     trace = None
     if args.trace:
@@ -249,6 +295,11 @@ def _run(args: argparse.Namespace, stdin: TextIO, stdout: TextIO, stderr: TextIO
     if progress.enabled or args.stats:
         stderr.write(f"{file}: {loop.t:.3f} s simulated in {wall:.2f} s "
                      f"({loop.t / max(wall, 1e-9):.1f}x real time)\n")
+    if eedp_source is not None and (progress.enabled or args.stats):
+        ticks = max(loop.ticks, 1)
+        stderr.write(f"{file}: EEDPs from the {args.eedp} approximation at "
+                     f"{100 * (1 - loop.controller.fallbacks / ticks):.0f} % of the ticks (the "
+                     "others outside its domain, exact)\n")
     return status
 
 
@@ -256,6 +307,17 @@ def _repl(args: argparse.Namespace, stdin: TextIO, stdout: TextIO, stderr: TextI
     from cosmos.repl import run_repl
 
     return run_repl(args, stdin, stdout, stderr)
+
+
+def _eedp(args: argparse.Namespace, stdin: TextIO, stdout: TextIO, stderr: TextIO) -> int:
+    from cosmos import eedp_report
+
+    if args.eedp_command == "fit":
+        return eedp_report.main_fit(args.kind, args.output, args.levels, args.order, args.nodes,
+                                    args.gravity_order if args.gravity_order is not None
+                                    else eedp_report.GRAVITY_ORDER, stdout)
+    eedp_report.report(stdout, samples=args.samples, quick=args.quick)
+    return OK
 
 
 def _plot(args: argparse.Namespace, stdin: TextIO, stdout: TextIO, stderr: TextIO) -> int:
@@ -278,7 +340,8 @@ def main(argv: Sequence[str] | None = None, *, stdin: TextIO | None = None,
     if args.command is None:
         parser.print_help(stderr)
         return BAD_PROGRAM
-    handler = {"run": _run, "check": _check, "repl": _repl, "plot": _plot}[args.command]
+    handler = {"run": _run, "check": _check, "repl": _repl, "plot": _plot,
+               "eedp": _eedp}[args.command]
     try:
         return handler(args, stdin, stdout, stderr)
     except ProgramErrors as errors:

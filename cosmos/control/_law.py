@@ -370,3 +370,17 @@ def exact_tick(A, b_minus_g, g_hold, J, h, position, R, q, dq, sp, m, scale, par
                         tau, constraint, params[FREE_KV], params[A_MAX])
         _avoid.joint_limits(q, limits, A, params[LIMIT_ETA], params[LIMIT_RANGE], tau)
     return status
+
+
+@numba.njit(cache=True, nogil=True)
+def law_tick(A, b_minus_g, J, h, position, R, q, dq, sp, params, Lam, Jbar, mu, p, gains,
+             posture, posture_kp, state, tau, constraint, limits):
+    """The law and the joint limits' potential for a pose task, with the EEDPs given.
+
+    ``Lam``, ``mu`` and ``p`` hold EEDPs from elsewhere (an approximation:
+    :mod:`cosmos.control.approximation`).
+    """
+    operational_law(A, b_minus_g, J, h, position, R, q, dq, sp, gains, 6, posture, posture_kp,
+                    params[NULL_KV], False, Lam, Jbar, mu, p, state, tau, constraint,
+                    params[FREE_KV], params[A_MAX])
+    _avoid.joint_limits(q, limits, A, params[LIMIT_ETA], params[LIMIT_RANGE], tau)

@@ -39,12 +39,15 @@ goal's attraction) is bounded, so that near an obstacle the repulsion wins.
 
 from __future__ import annotations
 
+import math
+from typing import Any
+
 import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
 from cosmos import _checks
-from cosmos.control import _avoid, _law
+from cosmos.control import _avoid, _law, approximation
 from cosmos.control import geometry as G
 from cosmos.control.eedp import ExactEEDP
 from cosmos.control.obstacles import ObstacleField
@@ -118,6 +121,14 @@ class OperationalSpaceController:
         self.obstacles = ObstacleField()
         self.clearance = float("nan")
         self._capsule_setup()
+        self.source: Any = None  # an EEDP approximation, or None for the exact EEDPs
+        self.fallbacks = 0  # ticks where the approximation did not apply
+        self._wrist_frame = self.eedp.model.getFrameId("link4")
+        model = self.eedp.model
+        data = model.createData()  # the shoulder (frame R1's origin) does not move
+        pin.framesForwardKinematics(model, data, self.robot.posture("home"))
+        self._shoulder = data.oMf[model.getFrameId("link1")].translation.copy()
+        self._r0z0 = np.zeros(2)
 
     def _capsule_setup(self) -> None:
         """The links' capsules as the obstacle kernel reads them: frame indices and radii."""
@@ -145,6 +156,32 @@ class OperationalSpaceController:
     def capsule_names(self) -> list[str]:
         """The protected links' names, in the order of :attr:`clearances`' rows."""
         return [c.name for c in self._protected]
+
+    def set_source(self, source: Any) -> None:
+        """Take the EEDPs from ``source`` (:mod:`cosmos.control.approximation`), or exactly (None).
+
+        An approximation is of the flange's EEDPs, for a pose task, inside its domain; at
+        every other tick the exact EEDPs are used (and counted in :attr:`fallbacks`).
+        """
+        self.source = source
+        self.fallbacks = 0
+
+    def _approximated(self, q: np.ndarray, dq: np.ndarray, setpoint: SetPoint) -> bool:
+        """One tick on the approximated EEDPs, if they apply; False if they do not."""
+        source, eedp, ws = self.source, self.eedp, self._ws
+        if self.robot.tool_offset.any() or not source.inside(q):
+            self.fallbacks += 1
+            return False
+        wrist = pin.updateFramePlacement(eedp.model, eedp.data, self._wrist_frame).translation
+        d = wrist - self._shoulder  # (the kinematics of this tick are done)
+        self._r0z0[0], self._r0z0[1] = math.sqrt(d @ d), d[2]
+        approximation.assemble(source.values(q, self._r0z0), q, dq, ws.Lambda, ws.mu, ws.p)
+        _law.law_tick(eedp.A, eedp.b_minus_g, eedp.J, eedp.h, eedp.position, eedp.rotation, q,
+                      dq, setpoint.cartesian, ws.params, ws.Lambda, ws.Jbar, ws.mu, ws.p,
+                      ws.gains, ws.posture, ws.posture_kp, ws.state, ws.tau, ws.constraint,
+                      ws.limits)
+        eedp.settle(_law.REGULAR, 6, q)
+        return True
 
     def set_compliance(self, constraint: npt.ArrayLike | None) -> None:
         """Comply with ``constraint`` (a row of :func:`geometry.constraint_row`), or stop (None)."""
@@ -192,7 +229,8 @@ class OperationalSpaceController:
             _law.joint_law(eedp.A, eedp.b_minus_g, q, dq, setpoint.joints,
                            self.gains.joint_kp, self.gains.joint_kv, self.tau)
             self.target[:] = setpoint.position
-        else:
+        elif not (mode is TaskMode.POSE and self.source is not None
+                  and self._approximated(q, dq, setpoint)):
             m = 6 if mode is TaskMode.POSE else 3
             status = _law.exact_tick(
                 eedp.A, eedp.b_minus_g, eedp.gravity_torque, eedp.J, eedp.h, eedp.position,

@@ -1,0 +1,544 @@
+r"""End-effector dynamic parameters by look-up and by multivariable approximation (sections 9-11).
+
+The paper avoids computing the EEDPs from the full model at every tick, either by storing
+them over configuration space and looking them up (section 9) or by approximating them with
+polynomials (section 11). This module reproduces both for the PUMA 560's flange, and measures
+them against the exact computation (:mod:`cosmos.control.eedp`).
+
+**What is approximated.** By the dynamic properties of section 10: joint 1 turns about the
+vertical, along which gravity acts, so the EEDPs expressed in a frame turning with joint 1 do
+not depend on :math:`q_1`; and the flange's EEDPs do not depend on :math:`q_6` (link 6 is
+symmetric about its axis). They are functions of :math:`q^* = (q_2, q_3, q_4, q_5)`, and at any
+:math:`q` they follow from their values at :math:`(0, q^*)` by the rotation
+:math:`R = \operatorname{diag}(R_z(q_1), R_z(q_1))`:
+:math:`\Lambda = R \Lambda^* R^T,\ p = R p^*,\ \mu = R \mu^*`. The EEDPs are
+
+- the 21 elements of :math:`\Lambda^*` (symmetric 6x6),
+- the 6 of :math:`p^*`,
+- and the Coriolis and centrifugal ones: :math:`\mu^*` is a quadratic form of the joint
+  rates, :math:`\mu^* = \sum_{a \le b} C_{ab}(q^*)\, \dot q_a \dot q_b`, so its EEDPs are the
+  21 x 6 = 126 elements of the :math:`C_{ab}` (the paper's :math:`\tilde B, \tilde C`):
+
+153 in all (the paper counts "about 60" for its formulation).
+
+**Look-up** (section 9): a grid of ``levels`` values per coordinate of :math:`q^*`, the EEDPs
+stored at every grid point, the nearest one returned.
+
+**Polynomials** (section 11, eq. 42): for each node of a grid over :math:`(q_4, q_5)`, each
+EEDP is the least-squares polynomial of total degree :math:`\le k` in :math:`(r_0, z_0)` — the
+distance from the shoulder (the origin of frame R1) to the wrist centre (of R4) and its
+vertical component — over samples of :math:`(q_2, q_3)`; the nearest node's polynomial is
+evaluated.
+
+**The domain** is where the programs of this arm work, the wrist in front of the shoulder:
+:math:`q_2 \in [-10, 90]` deg, :math:`q_3 \in [-210, -120]` deg, :math:`q_4 \in [-90, 90]`
+deg and :math:`20 \le |q_5| \le 95` deg. Its edges keep away from where (r0, z0) stop being
+good coordinates or the EEDPs grow without bound: the straight elbow (q3 = -90 deg, a
+singularity, and where the two elbow branches meet at the same (r0, z0)), the wrist above the
+shoulder (where z0 folds over: two q2 give one (r0, z0)) and the wrist singularity (q5 = 0).
+Outside it, and for a tool point other than the flange, the controller uses the exact EEDPs
+for that tick.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numba
+import numpy as np
+import pinocchio as pin
+
+from cosmos.control._linalg import cholesky, eigh
+from cosmos.control.eedp import ExactEEDP
+from cosmos.errors import CosmosError
+from cosmos.robot import Robot
+
+#: The pairs (a, b), a <= b, of joint rates in the quadratic form of mu.
+PAIRS = [(a, b) for a in range(6) for b in range(a, 6)]
+UPPER = [(i, j) for i in range(6) for j in range(i, 6)]
+N_LAMBDA, N_P, N_MU = len(UPPER), 6, 6 * len(PAIRS)
+N_EEDP = N_LAMBDA + N_P + N_MU  # 153
+GROUPS = {"Lambda": slice(0, N_LAMBDA), "p": slice(N_LAMBDA, N_LAMBDA + N_P),
+          "mu": slice(N_LAMBDA + N_P, N_EEDP)}
+
+
+@dataclass(frozen=True)
+class Domain:
+    """The part of configuration space the approximations cover [rad]."""
+
+    q2: tuple[float, float] = (math.radians(-10.0), math.radians(90.0))
+    q3: tuple[float, float] = (math.radians(-210.0), math.radians(-120.0))
+    q4: tuple[float, float] = (math.radians(-90.0), math.radians(90.0))
+    q5: tuple[float, float] = (math.radians(20.0), math.radians(95.0))  # and its negative
+
+    def bounds(self) -> np.ndarray:
+        """``[[lo, hi], ...]`` of q2, q3, q4 and |q5|."""
+        return np.array([self.q2, self.q3, self.q4, self.q5])
+
+    def sample(self, count: int, rng: np.random.Generator) -> np.ndarray:
+        """``count`` configurations (count, 6), uniform in the domain, q1 = q6 = 0."""
+        b = self.bounds()
+        q = np.zeros((count, 6))
+        q[:, 1:5] = rng.uniform(b[:, 0], b[:, 1], (count, 4))
+        q[:, 4] *= rng.choice([-1.0, 1.0], count)
+        return q
+
+    def axis(self, index: int, levels: int) -> np.ndarray:
+        """``levels`` values evenly over coordinate q2..q5 (``index`` 0..3).
+
+        Those of q5 are split between its two bands.
+        """
+        lo, hi = self.bounds()[index]
+        if index < 3:
+            return np.linspace(lo, hi, levels) if levels > 1 else np.array([0.5 * (lo + hi)])
+        half = max(levels // 2, 1)
+        band = np.linspace(lo, hi, half) if half > 1 else np.array([0.5 * (lo + hi)])
+        return np.concatenate([-band[::-1], band])
+
+
+def pack(Lambda: np.ndarray, p: np.ndarray, C: np.ndarray) -> np.ndarray:
+    """The EEDP vector (153,) of Lambda (6, 6), p (6,) and the C_ab (21, 6)."""
+    return np.concatenate([[Lambda[i, j] for i, j in UPPER], p, C.reshape(-1)])
+
+
+def exact_values(robot: Robot, qs: np.ndarray) -> np.ndarray:
+    r"""The exact EEDPs (N, 153) at the configurations ``qs`` (N, 6), for the flange.
+
+    Each C_ab comes from mu at unit rates: :math:`C_{aa} = \mu(e_a)`,
+    :math:`C_{ab} = \mu(e_a + e_b) - C_{aa} - C_{bb}`.
+    """
+    flange = robot.copy()
+    flange.set_tool((0.0, 0.0, 0.0))
+    eedp = ExactEEDP(flange)
+    out = np.empty((len(qs), N_EEDP))
+    unit = np.eye(6)
+    for k, q in enumerate(qs):
+        diagonal = np.empty((6, 6))
+        for a in range(6):
+            eedp.update(q, unit[a])
+            diagonal[a] = eedp.mu
+        C = np.empty((len(PAIRS), 6))
+        for n, (a, b) in enumerate(PAIRS):
+            if a == b:
+                C[n] = diagonal[a]
+            else:
+                eedp.update(q, unit[a] + unit[b])
+                C[n] = eedp.mu - diagonal[a] - diagonal[b]
+        eedp.update(q, np.zeros(6))
+        out[k] = pack(eedp.Lambda, eedp.p, C)
+    return out
+
+
+def wrist_coordinates(robot: Robot, qs: np.ndarray) -> np.ndarray:
+    """``(r0, z0)`` (N, 2) [m] of the wrist centre seen from the shoulder (R1's origin).
+
+    r0 is its distance, z0 its vertical component.
+    """
+    model, data = robot.model, robot.model.createData()
+    shoulder, wrist = model.getFrameId("link1"), model.getFrameId("link4")
+    out = np.empty((len(qs), 2))
+    for k, q in enumerate(qs):
+        pin.framesForwardKinematics(model, data, q)
+        d = data.oMf[wrist].translation - data.oMf[shoulder].translation
+        out[k] = (np.linalg.norm(d), d[2])
+    return out
+
+
+#: The scale of the operational coordinates (a length for the angular ones, as for the cap on
+#: the task inertia), so that errors of forces and of moments, of masses and of inertias add up.
+SCALE = np.array([1.0, 1.0, 1.0, 0.1, 0.1, 0.1])
+_SCALE = SCALE  # (a module constant the kernels read)
+
+
+def relative_errors(approximate: np.ndarray, exact: np.ndarray) -> dict[str, tuple[float, float]]:
+    r"""The global relative RMS error and the worst case of each group of EEDPs.
+
+    For a group (Lambda, p, the Coriolis coefficients) of values ``v_s`` at samples ``s``,
+    scaled to consistent units (:data:`SCALE`), the global relative error is
+    :math:`\sqrt{\sum_s |a_s - v_s|^2 / \sum_s |v_s|^2}` and the worst case
+    :math:`\max_s |a_s - v_s| / |v_s|`.
+
+    Args:
+        approximate: approximated EEDPs (N, 153).
+        exact: the exact ones (N, 153).
+    """
+    inverse = 1.0 / SCALE
+    weights = np.concatenate([
+        [inverse[i] * inverse[j] for i, j in UPPER], inverse, np.tile(inverse, len(PAIRS))])
+    a, x = approximate * weights, exact * weights
+    out = {}
+    for group, part in [*GROUPS.items(), ("all", slice(0, N_EEDP))]:
+        d, v = a[:, part] - x[:, part], x[:, part]
+        per_sample = np.linalg.norm(d, axis=1) / np.maximum(np.linalg.norm(v, axis=1), 1e-300)
+        out[group] = (float(np.sqrt((d**2).sum() / (v**2).sum())), float(per_sample.max()))
+    return out
+
+
+def monomials(order: int) -> list[tuple[int, int]]:
+    """The exponents (i, j) of r0^i z0^j with i + j <= order: (order+1)(order+2)/2 of them."""
+    return [(i, j) for i in range(order + 1) for j in range(order + 1 - i)]
+
+
+# -- the sources ---------------------------------------------------------------------------
+
+class Approximation:
+    """An EEDP source that is not the exact computation: evaluate, save, load, describe.
+
+    Attributes:
+        kind: ``"table"`` or ``"poly"``.
+        domain: the domain it was fitted on.
+    """
+
+    kind = ""
+
+    def __init__(self, domain: Domain) -> None:
+        self.domain = domain
+        self._bounds = domain.bounds()
+
+    def inside(self, q: np.ndarray) -> bool:
+        """Whether ``q`` is in the fitted domain."""
+        b = self._bounds
+        return bool(b[0, 0] <= q[1] <= b[0, 1] and b[1, 0] <= q[2] <= b[1, 1]
+                    and b[2, 0] <= q[3] <= b[2, 1] and b[3, 0] <= abs(q[4]) <= b[3, 1])
+
+    def values(self, q: np.ndarray, r0z0: np.ndarray) -> np.ndarray:  # pragma: no cover
+        """The approximated EEDPs (153,) at ``q`` with wrist coordinates ``r0z0`` (2,)."""
+        raise NotImplementedError
+
+    @property
+    def stored(self) -> int:
+        """How many numbers it stores."""
+        raise NotImplementedError  # pragma: no cover
+
+    def save(self, path: str | Path) -> None:
+        """Write it to ``path`` (NumPy's .npz)."""
+        arrays: dict[str, Any] = {"kind": np.array(self.kind), "bounds": self._bounds,
+                                  **self._arrays()}
+        np.savez_compressed(path, **arrays)
+
+    def _arrays(self) -> dict[str, np.ndarray]:  # pragma: no cover
+        raise NotImplementedError
+
+
+class TableEEDP(Approximation):
+    """The EEDPs stored on a grid over q* and looked up at the nearest grid point (section 9).
+
+    Args:
+        axes: the grid values of q2, q3, q4 and q5 [rad].
+        table: the EEDPs at every grid point, (len(q2), len(q3), len(q4), len(q5), 153).
+    """
+
+    kind = "table"
+
+    def __init__(self, axes: list[np.ndarray], table: np.ndarray, domain: Domain) -> None:
+        super().__init__(domain)
+        self.axes = [np.asarray(a, dtype=float) for a in axes]
+        self.table = np.ascontiguousarray(table, dtype=np.float32)
+
+    @classmethod
+    def fit(cls, robot: Robot, levels: int, domain: Domain | None = None) -> TableEEDP:
+        """Compute the table at ``levels`` values per coordinate."""
+        domain = domain or Domain()
+        axes = [domain.axis(i, levels) for i in range(4)]
+        grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 4)
+        qs = np.zeros((len(grid), 6))
+        qs[:, 1:5] = grid
+        table = exact_values(robot, qs).reshape(*(len(a) for a in axes), N_EEDP)
+        return cls(axes, table, domain)
+
+    @property
+    def levels(self) -> int:
+        """Values per coordinate."""
+        return len(self.axes[0])
+
+    @property
+    def stored(self) -> int:
+        """How many numbers the table holds."""
+        return int(self.table.size)
+
+    def values(self, q: np.ndarray, r0z0: np.ndarray) -> np.ndarray:
+        """The EEDPs of the grid point nearest to ``q``."""
+        a0, a1, a2, a3 = self.axes
+        return _table_lookup(q, a0, a1, a2, a3, self.table)
+
+    def _arrays(self) -> dict[str, np.ndarray]:
+        return {"table": self.table, **{f"axis{i}": a for i, a in enumerate(self.axes)}}
+
+
+class PolynomialEEDP(Approximation):
+    """Each EEDP a polynomial in (r0, z0), one per node of a grid over (q4, q5) (section 11).
+
+    Args:
+        order: the polynomials' total degree k.
+        q4, q5: the grid's nodes [rad].
+        coefficients: (len(q4), len(q5), (k+1)(k+2)/2, 153), for monomials in the normalised
+            coordinates ``(2 (r0 - r_lo) / (r_hi - r_lo) - 1, ...)``.
+        scale: ``[r_lo, r_hi, z_lo, z_hi]`` [m], the normalisation.
+        domain: where it was fitted.
+        blend: blend the four nodes around (q4, q5) bilinearly (else take the nearest node:
+            the paper's scheme, with its arithmetic; far less accurate here, see the report).
+    """
+
+    kind = "poly"
+
+    def __init__(self, order: int, q4: np.ndarray, q5: np.ndarray, coefficients: np.ndarray,
+                 scale: np.ndarray, domain: Domain, blend: bool = True,
+                 gravity: np.ndarray | None = None, gravity_order: int | None = None) -> None:
+        super().__init__(domain)
+        self.blend = bool(blend)
+        self.order = int(order)
+        self.q4, self.q5 = np.asarray(q4, dtype=float), np.asarray(q5, dtype=float)
+        self.coefficients = np.ascontiguousarray(coefficients, dtype=np.float32)
+        self.scale = np.asarray(scale, dtype=float)
+        self.exponents = np.array(monomials(self.order), dtype=np.int64)
+        self.gravity_order = self.order if gravity is None else int(gravity_order or 0)
+        self.gravity = None if gravity is None else np.ascontiguousarray(gravity,
+                                                                         dtype=np.float32)
+        self._gravity_exponents = np.array(monomials(self.gravity_order), dtype=np.int64)
+
+    @classmethod
+    def fit(cls, robot: Robot, order: int, nodes: int, domain: Domain | None = None,
+            samples: int | None = None, seed: int = 0,
+            gravity_order: int | None = None) -> PolynomialEEDP:
+        """Least-squares fits at ``nodes`` x ``nodes`` nodes of (q4, q5).
+
+        Args:
+            robot: the arm (its flange is used).
+            order: k.
+            nodes: nodes per coordinate of (q4, q5).
+            domain: the domain.
+            samples: samples of (q2, q3) per node (default: four per coefficient of the
+                higher order, at least 30).
+            seed: of the samples.
+            gravity_order: a higher order for the 6 gravity EEDPs p (None: k). Their error
+                is what leaves a static error (a force error dp held by the stiffness), so
+                it pays to fit them more closely than the others.
+        """
+        domain = domain or Domain()
+        rng = np.random.default_rng(seed)
+        exponents = monomials(order)
+        g_order = order if gravity_order is None else int(gravity_order)
+        g_exponents = monomials(g_order)
+        samples = samples or max(30, 4 * max(len(exponents), len(g_exponents)))
+        q4, q5 = domain.axis(2, nodes), domain.axis(3, nodes)
+        # The normalisation of (r0, z0): their range over the domain of (q2, q3).
+        probe = domain.sample(2000, rng)
+        rz = wrist_coordinates(robot, probe)
+        scale = np.array([rz[:, 0].min(), rz[:, 0].max(), rz[:, 1].min(), rz[:, 1].max()])
+        coefficients = np.empty((len(q4), len(q5), len(exponents), N_EEDP))
+        gravity = np.empty((len(q4), len(q5), len(g_exponents), N_P))
+        for i, a4 in enumerate(q4):
+            for j, a5 in enumerate(q5):
+                qs = domain.sample(samples, rng)
+                qs[:, 3], qs[:, 4] = a4, a5
+                rz = wrist_coordinates(robot, qs)
+                values = exact_values(robot, qs)
+                V = _vandermonde(rz, scale, exponents)
+                coefficients[i, j] = np.linalg.lstsq(V, values, rcond=None)[0]
+                if g_order != order:
+                    V = _vandermonde(rz, scale, g_exponents)
+                    gravity[i, j] = np.linalg.lstsq(V, values[:, GROUPS["p"]], rcond=None)[0]
+        if g_order == order:
+            return cls(order, q4, q5, coefficients, scale, domain)
+        coefficients[:, :, :, GROUPS["p"]] = 0.0  # (not used: the gravity block is)
+        return cls(order, q4, q5, coefficients, scale, domain, gravity=gravity,
+                   gravity_order=g_order)
+
+    @property
+    def stored(self) -> int:
+        """How many numbers the coefficients are (those the evaluation uses)."""
+        if self.gravity is None:
+            return int(self.coefficients.size)
+        unused = self.coefficients.size // N_EEDP * N_P  # p's columns of the main block
+        return int(self.coefficients.size - unused + self.gravity.size)
+
+    def values(self, q: np.ndarray, r0z0: np.ndarray) -> np.ndarray:
+        """The polynomials at (r0, z0), of the nodes around (q4, q5).
+
+        Those of the four nodes around it blended bilinearly (``blend``), or the nearest
+        node's (the paper's arithmetic).
+        """
+        out = _polynomial(q, r0z0, self.q4, self.q5, self.coefficients, self.scale,
+                          self.exponents, self.blend)
+        if self.gravity is not None:
+            out[N_LAMBDA:N_LAMBDA + N_P] = _polynomial(
+                q, r0z0, self.q4, self.q5, self.gravity, self.scale, self._gravity_exponents,
+                self.blend)
+        return out
+
+    def _arrays(self) -> dict[str, np.ndarray]:
+        arrays = {"order": np.array(self.order), "q4": self.q4, "q5": self.q5,
+                  "coefficients": self.coefficients, "scale": self.scale,
+                  "blend": np.array(self.blend)}
+        if self.gravity is not None:
+            arrays.update(gravity=self.gravity, gravity_order=np.array(self.gravity_order))
+        return arrays
+
+
+def load(path: str | Path) -> Approximation:
+    """Read an approximation written by :meth:`Approximation.save`.
+
+    Raises:
+        CosmosError: if the file is missing or is not one.
+    """
+    try:
+        with np.load(path) as data:
+            kind = str(data["kind"])
+            bounds = data["bounds"]
+            domain = Domain(*(tuple(b) for b in bounds))
+            if kind == "table":
+                return TableEEDP([data[f"axis{i}"] for i in range(4)], data["table"], domain)
+            if kind == "poly":
+                gravity = data["gravity"] if "gravity" in data else None
+                return PolynomialEEDP(int(data["order"]), data["q4"], data["q5"],
+                                      data["coefficients"], data["scale"], domain,
+                                      bool(data["blend"]), gravity,
+                                      int(data["gravity_order"]) if gravity is not None
+                                      else None)
+    except (OSError, KeyError, ValueError) as error:
+        raise CosmosError(f"cannot read the EEDP approximation '{path}': {error}") from None
+    raise CosmosError(f"'{path}' holds an EEDP approximation of unknown kind '{kind}'")
+
+
+def _vandermonde(rz: np.ndarray, scale: np.ndarray, exponents: list[tuple[int, int]]
+                 ) -> np.ndarray:
+    r = 2.0 * (rz[:, 0] - scale[0]) / (scale[1] - scale[0]) - 1.0
+    z = 2.0 * (rz[:, 1] - scale[2]) / (scale[3] - scale[2]) - 1.0
+    return np.column_stack([r**i * z**j for i, j in exponents])
+
+
+# -- compiled evaluation ---------------------------------------------------------------------
+
+@numba.njit(cache=True, nogil=True)
+def _nearest(axis, value):
+    """Index of the value of a sorted ``axis`` nearest to ``value``."""
+    k = np.searchsorted(axis, value)
+    if k <= 0:
+        return 0
+    if k >= axis.size:
+        return axis.size - 1
+    return k if axis[k] - value < value - axis[k - 1] else k - 1
+
+
+@numba.njit(cache=True, nogil=True)
+def _table_lookup(q, a0, a1, a2, a3, table):
+    i, j = _nearest(a0, q[1]), _nearest(a1, q[2])
+    k, m = _nearest(a2, q[3]), _nearest(a3, q[4])
+    return table[i, j, k, m].astype(np.float64)
+
+
+@numba.njit(cache=True, nogil=True)
+def _bracket(axis, value):
+    """``(k, w)``: value lies between axis[k] and axis[k + 1], at the fraction w (clamped)."""
+    k = np.searchsorted(axis, value) - 1
+    k = min(max(k, 0), axis.size - 2)
+    w = (value - axis[k]) / (axis[k + 1] - axis[k])
+    return k, min(max(w, 0.0), 1.0)
+
+
+@numba.njit(cache=True, nogil=True)
+def _polynomial(q, r0z0, q4, q5, coefficients, scale, exponents, blend):
+    r = 2.0 * (r0z0[0] - scale[0]) / (scale[1] - scale[0]) - 1.0
+    z = 2.0 * (r0z0[1] - scale[2]) / (scale[3] - scale[2]) - 1.0
+    terms = exponents.shape[0]
+    basis = np.empty(terms)
+    for t in range(terms):  # the monomials, shared by every EEDP
+        basis[t] = r ** exponents[t, 0] * z ** exponents[t, 1]
+    if not blend:
+        block = coefficients[_nearest(q4, q[3]), _nearest(q5, q[4])]
+        out = np.zeros(block.shape[1])
+        for t in range(terms):
+            b = basis[t]
+            for e in range(block.shape[1]):
+                out[e] += b * block[t, e]
+        return out
+    # The four nodes of (q4, q5) around q, their polynomials blended bilinearly (q5's two
+    # bands are apart: across the wrist singularity the nearer band's edge is used).
+    i, u = _bracket(q4, q[3])
+    j, v = _bracket(q5, q[4])
+    if q5[j] < 0.0 < q5[j + 1]:
+        j, v = (j, 1.0) if q[4] < 0.0 else (j + 1, 0.0)
+        if j + 1 >= q5.size:
+            j, v = j - 1, 1.0
+    out = np.zeros(coefficients.shape[3])
+    for a, b, weight in ((i, j, (1 - u) * (1 - v)), (i + 1, j, u * (1 - v)),
+                         (i, j + 1, (1 - u) * v), (i + 1, j + 1, u * v)):
+        if weight == 0.0:
+            continue
+        block = coefficients[a, b]
+        for t in range(terms):
+            c = weight * basis[t]
+            for e in range(block.shape[1]):
+                out[e] += c * block[t, e]
+    return out
+
+
+#: The least effective inertia [kg] (in the scaled coordinates of the task's inertia cap) that
+#: an approximated Lambda keeps: fitted elements can make it indefinite, and a direction of
+#: negative or vanishing inertia would turn the control of that direction around.
+MIN_INERTIA = 1.0
+
+
+@numba.njit(cache=True, nogil=True)
+def assemble(values, q, dq, Lam, mu, p):
+    """Lambda, mu, p in the base frame from the EEDPs at (0, q*): the rotation by q1.
+
+    The approximated Lambda is kept positive definite: its eigenvalues, in the scaled
+    coordinates (:data:`SCALE`), are kept at :data:`MIN_INERTIA` at least.
+    """
+    c, s = math.cos(q[0]), math.sin(q[0])
+    R = np.zeros((6, 6))
+    for b in range(2):
+        o = 3 * b
+        R[o, o], R[o, o + 1], R[o + 1, o], R[o + 1, o + 1], R[o + 2, o + 2] = c, -s, s, c, 1.0
+    L0 = np.empty((6, 6))
+    n = 0
+    for i in range(6):
+        for j in range(i, 6):
+            L0[i, j] = values[n]
+            L0[j, i] = values[n]
+            n += 1
+    p0 = values[21:27]
+    mu0 = np.zeros(6)
+    n = 27
+    for a in range(6):
+        for b in range(a, 6):
+            w = dq[a] * dq[b]
+            for r in range(6):
+                mu0[r] += values[n + r] * w
+            n += 6
+    # Positive definite: eigenvalues of S^-1 L0 S^-1 floored, in place. A Cholesky
+    # factorisation of it less MIN_INERTIA I proves them above the floor, cheaply.
+    shifted = np.empty((6, 6))
+    for i in range(6):
+        for j in range(6):
+            L0[i, j] /= _SCALE[i] * _SCALE[j]
+            shifted[i, j] = L0[i, j] - (MIN_INERTIA if i == j else 0.0)
+    if not cholesky(shifted, 6, np.empty((6, 6))):
+        sigma, V = eigh(L0, 6)
+        for i in range(6):
+            for j in range(6):
+                acc = 0.0
+                for k in range(6):
+                    acc += V[i, k] * max(sigma[k], MIN_INERTIA) * V[j, k]
+                L0[i, j] = acc
+    for i in range(6):
+        for j in range(6):
+            L0[i, j] *= _SCALE[i] * _SCALE[j]
+    RL = R @ L0
+    for i in range(6):
+        for j in range(6):
+            acc = 0.0
+            for k in range(6):
+                acc += RL[i, k] * R[j, k]
+            Lam[i, j] = acc
+        acc_p = 0.0
+        acc_mu = 0.0
+        for k in range(6):
+            acc_p += R[i, k] * p0[k]
+            acc_mu += R[i, k] * mu0[k]
+        p[i] = acc_p
+        mu[i] = acc_mu

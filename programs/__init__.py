@@ -1,0 +1,1 @@
+"""The example programs, installed with the package as ``cosmos.programs`` (``*.cos``)."""
