@@ -38,8 +38,11 @@ def columns(n: int) -> list[str]:
 
 
 @numba.njit(cache=True, nogil=True)
-def _record(row, t, line, position, setpoint, rotation, q, dq, tau, limit, force, clearance):
+def _record(rows, k, t, line, position, setpoint, rotation, q, dq, tau, limit, force,
+            clearance):
+    """Fill row ``k`` of ``rows`` with one tick's columns (the torques as saturated)."""
     n = q.size
+    row = rows[k]
     row[0] = t
     row[1] = line
     for i in range(3):
@@ -133,15 +136,22 @@ class Trace:
         self._text = np.zeros(block * len(self.names) * 24, dtype=np.uint8)
         self._writer = ThreadPoolExecutor(max_workers=1, thread_name_prefix="trace")
         self._pending: Future[None] | None = None
+        self._arrays: tuple[np.ndarray, ...] | None = None  # what on_tick records from
+        # Numba loads a compiled kernel from its cache at its first call, milliseconds each:
+        # done here, on a scratch row, rather than during the run (the text is overwritten).
+        scratch = np.zeros((1, len(self.names)))
+        _format_rows(scratch, self._decimals, self._text)
 
     def on_tick(self, loop: ServoLoop) -> None:
         """Record the tick's state, set-point and command."""
-        controller = loop.controller
-        eedp = controller.eedp
-        arm = loop.arm
-        _record(self._rows[self._count], arm.t, loop.line, eedp.position, controller.target,
-                eedp.rotation, arm.q, arm.dq, controller.tau, self._limit, arm.force,
-                controller.clearance)
+        controller, arm = loop.controller, loop.arm
+        arrays = self._arrays
+        if arrays is None or arrays[3] is not arm.q or arrays[5] is not controller.tau:
+            # The arrays a tick reads live as long as the loop: gathered once.
+            eedp = controller.eedp
+            arrays = self._arrays = (eedp.position, controller.target, eedp.rotation, arm.q,
+                                     arm.dq, controller.tau, self._limit, arm.force)
+        _record(self._rows, self._count, arm.t, loop.line, *arrays, controller.clearance)
         self._count += 1
         if self._count == len(self._rows):
             self.flush()

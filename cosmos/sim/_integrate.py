@@ -30,30 +30,32 @@ def friction(dq, viscous, coulomb, velocity_scale, tau_in, out):
 
 
 @numba.njit(cache=True, nogil=True)
-def integrate(q, dq, ddq, dt, lower, upper, max_rate):
+def integrate(state, ddq, dt, max_rate):
     """One semi-implicit Euler step with hard stops at the joint limits.
 
-    ``dq += ddq dt; q += dq dt``; a joint that passes a limit is put back on it and its
-    velocity into the limit removed (an inelastic stop).
+    ``state`` (4, n) holds the rows ``q``, ``dq`` (updated in place), and the lower and upper
+    joint limits: one argument where there would be four, since a compiled call costs about
+    0.1 us per argument. ``dq += ddq dt; q += dq dt``; a joint that passes a limit is put back
+    on it and its velocity into the limit removed (an inelastic stop).
 
     Returns:
         False, leaving ``q`` and ``dq`` untouched, if ``ddq`` is not finite or the new rate
         of some joint exceeds ``max_rate`` [rad/s] (the state has blown up); True otherwise.
     """
-    n = q.size
+    n = state.shape[1]
     for i in range(n):
-        rate = dq[i] + ddq[i] * dt
+        rate = state[1, i] + ddq[i] * dt
         if not (math.isfinite(rate) and abs(rate) <= max_rate):
             return False
     for i in range(n):
-        dq[i] += ddq[i] * dt
-        q[i] += dq[i] * dt
-        if q[i] < lower[i]:
-            q[i] = lower[i]
-            if dq[i] < 0.0:
-                dq[i] = 0.0
-        elif q[i] > upper[i]:
-            q[i] = upper[i]
-            if dq[i] > 0.0:
-                dq[i] = 0.0
+        rate = state[1, i] + ddq[i] * dt
+        angle = state[0, i] + rate * dt
+        if angle < state[2, i]:
+            angle = state[2, i]
+            rate = max(rate, 0.0)
+        elif angle > state[3, i]:
+            angle = state[3, i]
+            rate = min(rate, 0.0)
+        state[0, i] = angle
+        state[1, i] = rate
     return True

@@ -57,13 +57,14 @@ class Simulator:
         self.friction = bool(friction)
         self.friction_velocity = _checks.positive("friction_velocity", friction_velocity)
         n = self.robot.nv
-        self.q = np.zeros(n)
-        self.dq = np.zeros(n)
+        # q, dq and the joint limits as the rows of one array, the integrator's one argument.
+        self._state = np.zeros((4, n))
+        self.q = self._state[0]
+        self.dq = self._state[1]
+        self._state[2], self._state[3] = self.robot.lower, self.robot.upper
         self.tau = np.zeros(n)
         self.force = np.zeros(3)
         self._tau_total = np.zeros(n)
-        self._lower = self.robot.lower
-        self._upper = self.robot.upper
         self._limit = self.robot.torque_limit
         self._viscous = self.robot.viscous_friction
         self._coulomb = np.ascontiguousarray(self.robot.coulomb_friction)
@@ -71,6 +72,13 @@ class Simulator:
         self.t = 0.0
         self.set_timing(dt, period)
         self.reset(self.robot.posture("home") if q0 is None else q0)
+        # Numba loads a compiled kernel from its cache at its first call, milliseconds each:
+        # done here, on scratch copies, rather than during the first servo period.
+        _integrate.saturate(self.tau, self._limit, self._tau_total)
+        _integrate.integrate(self._state.copy(), np.zeros(n), self.dt, self.max_rate)
+        if self.friction:
+            _integrate.friction(self.dq, self._viscous, self._coulomb, self.friction_velocity,
+                                self.tau, self._tau_total.copy())
 
     def set_timing(self, dt: float, period: float) -> None:
         """Integrate at ``dt`` [s] with ``period`` [s] per :meth:`step` (a multiple of ``dt``)."""
@@ -113,7 +121,7 @@ class Simulator:
         if not _integrate.saturate(tau, self._limit, self.tau):
             raise SimulationError(f"the torque command is not finite at t = {self.t:.4f} s: "
                                   f"{np.asarray(tau).tolist()} N m")
-        model, data, q, dq, dt = self.model, self.data, self.q, self.dq, self.dt
+        model, data, q, dq, dt, state = self.model, self.data, self.q, self.dq, self.dt, self._state
         pushing = self._pushing
         applied = self.tau
         for _ in range(self.substeps):
@@ -127,8 +135,7 @@ class Simulator:
                     _integrate.friction(dq, self._viscous, self._coulomb,
                                         self.friction_velocity, applied, applied)
             ddq = pin.aba(model, data, q, dq, applied)
-            if not _integrate.integrate(q, dq, ddq, dt, self._lower, self._upper,
-                                        self.max_rate):
+            if not _integrate.integrate(state, ddq, dt, self.max_rate):
                 raise SimulationError(
                     f"the simulated arm blew up at t = {self.t:.4f} s: joint accelerations "
                     f"{np.round(ddq, 3).tolist()} rad/s^2 at q = {np.round(q, 4).tolist()} rad, "
