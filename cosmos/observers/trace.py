@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
-from typing import IO, TYPE_CHECKING
+from typing import IO, TYPE_CHECKING, Any
 
 import numba
 import numpy as np
@@ -136,7 +136,7 @@ class Trace:
         self._text = np.zeros(block * len(self.names) * 24, dtype=np.uint8)
         self._writer = ThreadPoolExecutor(max_workers=1, thread_name_prefix="trace")
         self._pending: Future[None] | None = None
-        self._arrays: tuple[np.ndarray, ...] | None = None  # what on_tick records from
+        self._arrays: tuple[Any, ...] | None = None  # what on_tick records from
         # Numba loads a compiled kernel from its cache at its first call, milliseconds each:
         # done here, on a scratch row, rather than during the run (the text is overwritten).
         scratch = np.zeros((1, len(self.names)))
