@@ -38,8 +38,8 @@ def columns(n: int) -> list[str]:
 
 
 @numba.njit(cache=True, nogil=True)
-def _record(rows, k, t, line, position, setpoint, rotation, q, dq, tau, limit, force,
-            clearance):
+def _record(rows, k, t, line, clearance, position, setpoint, rotation, q, dq, tau, limit,
+            force):
     """Fill row ``k`` of ``rows`` with one tick's columns (the torques as saturated)."""
     n = q.size
     row = rows[k]
@@ -151,7 +151,7 @@ class Trace:
             eedp = controller.eedp
             arrays = self._arrays = (eedp.position, controller.target, eedp.rotation, arm.q,
                                      arm.dq, controller.tau, self._limit, arm.force)
-        _record(self._rows, self._count, arm.t, loop.line, *arrays, controller.clearance)
+        _record(self._rows, self._count, arm.t, loop.line, controller.clearance, *arrays)
         self._count += 1
         if self._count == len(self._rows):
             self.flush()
