@@ -34,8 +34,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from cosmos.cli import compile_source
 from cosmos.interp.interpreter import Interpreter
+from cosmos.lang.compiler import compile_source
 from cosmos.observers.progress import RealTimePacer
 from cosmos.observers.view import View
 from cosmos.session import simulated_loop

@@ -9,7 +9,6 @@ line and a caret, never as a Python traceback.
 from __future__ import annotations
 
 import argparse
-import re
 import sys
 import time
 from collections.abc import Sequence
@@ -18,7 +17,6 @@ from typing import TextIO
 
 from cosmos import __version__
 from cosmos.errors import (
-    CompileError,
     CosmosError,
     CosmosSyntaxError,
     ExecutionError,
@@ -163,47 +161,6 @@ def read_program(name: str, stdin: TextIO) -> tuple[str, str]:
             location)]) from None
 
 
-#: A line that defines a name, even if it is misspelt: ``POINT p = ...``, ``DEFINE name``.
-_DEFINES = re.compile(r"^\s*(?:[A-Za-z_]\w*\s+([A-Za-z_]\w*)\s*=|(?i:DEFINE)\s+([A-Za-z_]\w*))")
-
-
-def compile_source(source: str, file: str, rate: float = 1000.0):  # noqa: ANN201
-    """Parse and compile; raises :class:`ProgramErrors` with every error found.
-
-    Syntax errors do not stop the compiler: the statements that parsed are compiled too, so
-    one pass reports both kinds. A name whose definition has a syntax error is not reported
-    again as unknown where it is used.
-    """
-    from cosmos.lang.compiler import compile_program
-    from cosmos.lang.parser import parse_all
-    from cosmos.lang.syntax import source_lines
-
-    program, syntax_errors = parse_all(source, file)
-    if program is None:
-        raise ProgramErrors(list(syntax_errors))
-    if not program.statements and not syntax_errors:
-        first = source_lines(source)[0] if source.strip() else ""
-        raise ProgramErrors([CompileError(
-            "the program has no statements: nothing to run (is it the right file?)",
-            SourceLocation(file, 1, 1, None, first))])
-    lines = source_lines(source)
-    unsure = set()
-    for error in syntax_errors:
-        found = _DEFINES.match(lines[error.line - 1]) if error.line and error.line <= len(
-            lines) else None
-        if found:
-            unsure.add(found[1] or found[2])
-    try:
-        plan = compile_program(program, rate=rate, unsure_names=frozenset(unsure))
-    except ProgramErrors as compiled:
-        errors = sorted([*syntax_errors, *compiled.errors],
-                        key=lambda e: (e.line or 0, e.column or 0))
-        raise ProgramErrors(errors) from None
-    if syntax_errors:
-        raise ProgramErrors(list(syntax_errors))
-    return plan
-
-
 def _print_errors(errors: Sequence[SourceError], stderr: TextIO) -> None:
     for error in errors:
         stderr.write(error.render() + "\n")
@@ -212,6 +169,8 @@ def _print_errors(errors: Sequence[SourceError], stderr: TextIO) -> None:
 
 
 def _check(args: argparse.Namespace, stdin: TextIO, stdout: TextIO, stderr: TextIO) -> int:
+    from cosmos.lang.compiler import compile_source
+
     source, file = read_program(args.program, stdin)
     plan = compile_source(source, file)
     stdout.write(f"{file}: no errors ({len(plan.steps)} steps, about "
@@ -220,6 +179,8 @@ def _check(args: argparse.Namespace, stdin: TextIO, stdout: TextIO, stderr: Text
 
 
 def _run(args: argparse.Namespace, stdin: TextIO, stdout: TextIO, stderr: TextIO) -> int:
+    from cosmos.lang.compiler import compile_source
+
     source, file = read_program(args.program, stdin)
     plan = compile_source(source, file, args.servo_rate)
     from cosmos.eedp_report import load_source

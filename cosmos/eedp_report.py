@@ -166,9 +166,9 @@ def tour_errors(source: A.Approximation | None, program: str = TOUR) -> Outcome:
     """
     from importlib import resources
 
-    from cosmos.cli import compile_source
     from cosmos.control.setpoint import TaskMode
     from cosmos.interp.interpreter import Interpreter
+    from cosmos.lang.compiler import compile_source
     from cosmos.servo.loop import ServoLoop
     from cosmos.session import simulated_loop
 

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 from test_programs import lines_starting, run_program
 
-from cosmos.cli import compile_source
 from cosmos.errors import ExecutionError, ProgramErrors
 from cosmos.interp.interpreter import Interpreter
+from cosmos.lang.compiler import compile_source
 from cosmos.session import simulated_loop
 
 SET_UP = """\

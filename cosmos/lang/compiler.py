@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import re
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, ClassVar, NamedTuple
@@ -29,6 +30,8 @@ from cosmos.control import orientation as ori
 from cosmos.control import shapes
 from cosmos.errors import CompileError, ProgramErrors, SourceError, SourceLocation
 from cosmos.lang import syntax as S
+from cosmos.lang.parser import parse_all
+from cosmos.lang.syntax import source_lines
 from cosmos.lang.units import DEFAULT_FACTOR, UNITS, WORDS, Kind
 from cosmos.plan import plan as P
 from cosmos.plan.trajectory import PROFILE_PEAK
@@ -970,3 +973,48 @@ def compile_program(program: S.Program, robot: ArmSpec | None = None, rate: floa
     """
     robot = robot if robot is not None else puma560_spec()
     return Compiler(program, robot, rate, unsure_names).compile()
+
+
+#: A line that defines a name, even if it is misspelt: ``POINT p = ...``, ``DEFINE name``.
+_DEFINES = re.compile(r"^\s*(?:[A-Za-z_]\w*\s+([A-Za-z_]\w*)\s*=|(?i:DEFINE)\s+([A-Za-z_]\w*))")
+
+
+def compile_source(source: str, file: str, rate: float = 1000.0) -> P.Plan:
+    """Parse and compile a program's text for the PUMA 560 at ``rate`` [Hz].
+
+    Syntax errors do not stop the compiler: the statements that parsed are compiled too, so
+    one pass reports both kinds. A name whose definition has a syntax error is not reported
+    again as unknown where it is used.
+
+    Args:
+        source: the program's text.
+        file: the name the program is reported under in error messages.
+        rate: the servo rate [Hz].
+
+    Raises:
+        ProgramErrors: every error found (syntax and compile), in source order.
+    """
+    program, syntax_errors = parse_all(source, file)
+    if program is None:
+        raise ProgramErrors(list(syntax_errors))
+    if not program.statements and not syntax_errors:
+        first = source_lines(source)[0] if source.strip() else ""
+        raise ProgramErrors([CompileError(
+            "the program has no statements: nothing to run (is it the right file?)",
+            SourceLocation(file, 1, 1, None, first))])
+    lines = source_lines(source)
+    unsure = set()
+    for error in syntax_errors:
+        found = _DEFINES.match(lines[error.line - 1]) if error.line and error.line <= len(
+            lines) else None
+        if found:
+            unsure.add(found[1] or found[2])
+    try:
+        plan = compile_program(program, rate=rate, unsure_names=frozenset(unsure))
+    except ProgramErrors as compiled:
+        errors = sorted([*syntax_errors, *compiled.errors],
+                        key=lambda e: (e.line or 0, e.column or 0))
+        raise ProgramErrors(errors) from None
+    if syntax_errors:
+        raise ProgramErrors(list(syntax_errors))
+    return plan
