@@ -4,7 +4,8 @@ Prints, for the PUMA 560 at a non-singular configuration:
   (a) the median time of one full servo tick (EEDPs, control law, Gamma),
   (b) the median time of pinocchio.computeAllTerms measured in the same run, and the ratio,
   (c) the real-time factor (simulated s per wall s) of a closed loop at 1000 Hz, trace on
-      and off, for the default integration step and for one step per servo period,
+      and off, for the default integration step and for one step per servo period, in rounds
+      interleaved with computeAllTerms, and the closed-loop tick as a multiple of it,
   (d) the tick with three obstacles active near the arm (every link checked against each)
       against the tick without, measured in the same run.
 
@@ -124,17 +125,30 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  (d) servo tick, three obstacles      {avoid:8.2f} us   ratio  {avoid / plain:5.2f} x "
           f"the tick without ({plain:.2f} us); {near} of the "
           f"{avoiding.clearances.shape[0] * 3} link-obstacle pairs within the margin")
+    # The closed loops in rounds, each beside a measurement of computeAllTerms, so that a
+    # slow minute slows both sides of each round's ratio alike.
+    rounds = 3 if args.quick else 7
+    configs = [(dt, traced) for dt in (5e-4, 1e-3) for traced in (False, True)]
+    factors: dict[tuple[float, bool], list[float]] = {c: [] for c in configs}
+    ratios: dict[tuple[float, bool], list[float]] = {c: [] for c in configs}
     with tempfile.TemporaryDirectory() as tmp:
-        print("  (c) closed loop at 1000 Hz, real-time factor (simulated s / wall s):")
-        for dt in (5e-4, 1e-3):
-            plain = closed_loop_rtf(dt, seconds, None)
-            traced = closed_loop_rtf(dt, seconds, Path(tmp))
-            steps = round(1e-3 / dt)
-            print(f"      integration step {dt * 1e3:.1f} ms ({steps} per tick): "
-                  f"{plain:6.1f} x   with trace {traced:6.1f} x   (a closed-loop tick "
-                  f"{1e3 / plain:5.1f} us = {1e3 / plain / cat:4.1f} x computeAllTerms)")
-        print(f"      40 x real time is a 25 us closed-loop tick: {25.0 / cat:4.1f} x "
-              f"computeAllTerms as measured in this run")
+        for _ in range(rounds):
+            base = median_us(all_terms, repeats=repeats, batch=batch)
+            for dt, traced in configs:
+                rtf = closed_loop_rtf(dt, seconds / rounds * 3, Path(tmp) if traced else None)
+                factors[dt, traced].append(rtf)
+                ratios[dt, traced].append(1e3 / rtf / base)
+    print(f"  (c) closed loop at 1000 Hz, real-time factor (simulated s / wall s), median of "
+          f"{rounds} rounds; the closed-loop tick as a multiple of computeAllTerms in its round:")
+    for dt in (5e-4, 1e-3):
+        plain, traced = (statistics.median(factors[dt, t]) for t in (False, True))
+        ratio, ratio_traced = (statistics.median(ratios[dt, t]) for t in (False, True))
+        print(f"      integration step {dt * 1e3:.1f} ms ({round(1e-3 / dt)} per tick): "
+              f"{plain:6.1f} x ({ratio:4.1f} x computeAllTerms)   with trace {traced:6.1f} x "
+              f"({ratio_traced:4.1f} x)")
+    print(f"      40 x real time is a 25 us closed-loop tick: {25.0 / cat:4.1f} x computeAllTerms "
+          f"at this run's {cat:.2f} us; at the issue's reference speed (6 x computeAllTerms "
+          f"'about 15 us', so 2.5 us) it is 10.0 x")
     return 0
 
 
