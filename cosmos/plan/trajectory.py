@@ -19,6 +19,7 @@ servo loop only copies one row per tick.
 from __future__ import annotations
 
 import math
+from typing import Self
 
 import numpy as np
 import numpy.typing as npt
@@ -125,7 +126,36 @@ class JointMove:
         return out
 
 
-class ViaPath:
+class _ProfiledPath:
+    """A curved path traversed on the quintic profile, its orientation turning alongside.
+
+    Subclasses set ``_turn = (p0, q0, p1, q1)``, whose straight line carries the orientation
+    (and the duration), and fill the position columns of :meth:`_profiled`'s rows.
+    """
+
+    _turn: tuple[np.ndarray, npt.ArrayLike, np.ndarray, npt.ArrayLike]
+    orientation: CartesianLine
+    duration: float
+
+    def timed(self, duration: float) -> Self:
+        """Traverse the same path in ``duration`` [s] from now on; returns itself."""
+        self.orientation = CartesianLine(*self._turn, duration)
+        self.duration = self.orientation.duration
+        return self
+
+    def _profiled(self, rate: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Rows at ``rate`` [Hz], orientation filled in; the profile s, ds/dt, d2s/dt2 there.
+
+        The derivatives are in time: [1/s] and [1/s^2].
+        """
+        n = int(round(self.duration * rate)) + 1
+        t = np.arange(n) / rate
+        T = self.duration
+        s, ds, dds = quintic(t / T)
+        return self.orientation.at(t), s, ds / T, dds / T**2
+
+
+class ViaPath(_ProfiledPath):
     r"""A move through intermediate points without stopping (MOVE TO ... VIA ...).
 
     The path is the natural cubic spline through the start, the via points and the goal,
@@ -159,20 +189,11 @@ class ViaPath:
         speeds = np.linalg.norm(self.spline(u, 1), axis=1)
         self.length = float(np.sum(0.5 * (speeds[1:] + speeds[:-1]) * np.diff(u)))
 
-    def timed(self, duration: float) -> ViaPath:
-        """Traverse the same path in ``duration`` [s] from now on; returns itself."""
-        self.orientation = CartesianLine(*self._turn, duration)
-        self.duration = self.orientation.duration
-        return self
-
     def samples(self, rate: float) -> np.ndarray:
         """Set-point rows (N, 19) at ``rate`` [Hz] from t = 0 to t = duration inclusive."""
-        n = int(round(self.duration * rate)) + 1
-        t = np.arange(n) / rate
-        rows = self.orientation.at(t)
-        T, U = self.duration, self.knots[-1]
-        s, ds, dds = quintic(t / T)
-        u, du, ddu = U * s, U * ds / T, U * dds / T**2
+        rows, s, ds, dds = self._profiled(rate)
+        U = self.knots[-1]
+        u, du, ddu = U * s, U * ds, U * dds
         rows[:, sp.POSITION] = self.spline(u)
         tangent = self.spline(u, 1)
         rows[:, sp.VELOCITY] = tangent * du[:, None]
@@ -180,7 +201,7 @@ class ViaPath:
         return rows
 
 
-class ArcPath:
+class ArcPath(_ProfiledPath):
     r"""A move along a circle's or a sphere's surface (MOVE TO while complying on one).
 
     From :math:`p_0` to :math:`p_1`, both at ``radius`` from ``centre``, the shortest arc of
@@ -216,20 +237,11 @@ class ArcPath:
         self.timed(duration)
         self.length = self.radius * self.angle
 
-    def timed(self, duration: float) -> ArcPath:
-        """Traverse the same arc in ``duration`` [s] from now on; returns itself."""
-        self.orientation = CartesianLine(*self._turn, duration)
-        self.duration = self.orientation.duration
-        return self
-
     def samples(self, rate: float) -> np.ndarray:
         """Set-point rows (N, 19) at ``rate`` [Hz] from t = 0 to t = duration inclusive."""
-        n = int(round(self.duration * rate)) + 1
-        t = np.arange(n) / rate
-        rows = self.orientation.at(t)
-        T, r, theta = self.duration, self.radius, self.angle
-        s, ds, dds = quintic(t / T)
-        phi, dphi, ddphi = theta * s, theta * ds / T, theta * dds / T**2
+        rows, s, ds, dds = self._profiled(rate)
+        r, theta = self.radius, self.angle
+        phi, dphi, ddphi = theta * s, theta * ds, theta * dds
         cos, sin = np.cos(phi)[:, None], np.sin(phi)[:, None]
         radial = cos * self.u0 + sin * self.w
         along = -sin * self.u0 + cos * self.w
