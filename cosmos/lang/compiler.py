@@ -30,7 +30,7 @@ from cosmos.control import orientation as ori
 from cosmos.control import shapes
 from cosmos.errors import CompileError, ProgramErrors, SourceError, SourceLocation
 from cosmos.lang import syntax as S
-from cosmos.lang.parser import parse_all
+from cosmos.lang.parser import parse_all, statement_keywords
 from cosmos.lang.syntax import source_lines
 from cosmos.lang.units import DEFAULT_FACTOR, UNITS, WORDS, Kind
 from cosmos.plan import plan as P
@@ -50,11 +50,6 @@ DEFAULT_MARGIN = 0.10
 MAX_PUSH = 500.0
 
 Evaluator = Callable[[P.Context], Any]
-
-#: The words that begin statements, for the near match of a misspelt one.
-STATEMENT_WORDS = ("POINT", "FRAME", "LET", "MOVE", "HOME", "WAIT", "SPEED", "GAINS", "TOOL",
-                   "COMPLY", "STIFF", "PUSH", "AVOID", "SHIFT", "FORGET", "REPEAT", "DEFINE",
-                   "END", "PRINT")
 
 
 class _Unsure(Exception):
@@ -758,7 +753,7 @@ class Compiler:
             if near:
                 raise self._error(f"unknown name '{st.name}' (did you mean '{near[0]}'?)",
                                   st.pos)
-            keyword = difflib.get_close_matches(st.name.upper(), STATEMENT_WORDS, n=1,
+            keyword = difflib.get_close_matches(st.name.upper(), statement_keywords(), n=1,
                                                 cutoff=0.6)
             hint = f" (did you mean {keyword[0]}?)" if keyword else ""
             raise self._error(f"unknown statement or procedure '{st.name}'{hint}", st.pos)

@@ -872,6 +872,11 @@ def _parser() -> _Parser:
     return _Parser()
 
 
+def statement_keywords() -> list[str]:
+    """The keywords that begin a statement, upper-case, as the grammar has them."""
+    return list(_parser().statement_keywords)
+
+
 class Expected(NamedTuple):
     """What may come next on a line: for completion.
 
