@@ -18,7 +18,6 @@ import argparse
 import os
 import queue
 import threading
-import time
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -33,6 +32,7 @@ from cosmos.lang import syntax as S
 from cosmos.lang.compiler import Compiler
 from cosmos.lang.parser import expected_after, open_blocks, parse_all
 from cosmos.lang.units import UNITS
+from cosmos.observers.progress import RealTimePacer
 from cosmos.plan import plan as P
 from cosmos.robot import puma560_spec
 from cosmos.session import simulated_loop
@@ -76,8 +76,7 @@ class Runner:
         self._interrupt = threading.Event()
         self._stop = threading.Event()
         self.lock = threading.Lock()  # held while the thread steps the arm
-        self._origin = (time.perf_counter(), self.loop.t)
-        self._count = 0
+        self.loop.observers.append(RealTimePacer())
         self._running = False  # a statement is running (not the hold between them)
         interpreter.on_tick = self._on_tick
         self.thread = threading.Thread(target=self._serve, name="servo", daemon=True)
@@ -112,15 +111,7 @@ class Runner:
         self.thread.join(timeout=5.0)
 
     def _on_tick(self) -> None:
-        """After every tick: keep to the wall clock, and stop the statement if asked."""
-        self._count += 1
-        if self._count % 10 == 0:
-            wall0, sim0 = self._origin
-            ahead = (self.loop.t - sim0) - (time.perf_counter() - wall0)
-            if ahead > 0.0:
-                time.sleep(ahead)
-            elif ahead < -0.2:  # far behind (a slow machine): do not rush to catch up
-                self._origin = (time.perf_counter(), self.loop.t)
+        """After every tick: stop the statement if asked."""
         if self._running and self._interrupt.is_set():
             self._interrupt.clear()
             raise Interrupted("interrupted")

@@ -16,7 +16,6 @@ from dataclasses import dataclass
 from typing import Any, TextIO
 
 import numpy as np
-import pinocchio as pin
 
 from cosmos.control import TaskMode, geometry, shapes
 from cosmos.control import orientation as ori
@@ -390,21 +389,13 @@ class Interpreter:
         return self.hold
 
     def _pose_of_joint_hold(self) -> tuple[np.ndarray, np.ndarray]:
-        model, frame = self.robot.model, self.robot.tool_frame
-        data = model.createData()
-        pin.forwardKinematics(model, data, self._joint_hold)
-        placement = pin.updateFramePlacement(model, data, frame)
+        placement = self.robot.tool_placement(self._joint_hold)
         return placement.translation.copy(), ori.quat_from_matrix(placement.rotation)
 
     def _tool_positions(self, qs: np.ndarray) -> np.ndarray:
         """The tool point's position (N, 3) at each joint configuration of ``qs`` (N, n)."""
-        model, frame = self.robot.model, self.robot.tool_frame
-        data = model.createData()
-        out = np.empty((len(qs), 3))
-        for i, q in enumerate(qs):
-            pin.forwardKinematics(model, data, q)
-            out[i] = pin.updateFramePlacement(model, data, frame).translation
-        return out
+        data = self.robot.model.createData()
+        return np.array([self.robot.tool_placement(q, data).translation for q in qs])
 
     def _check_reach(self, goal: P.Pose, mode: TaskMode, vias: list[np.ndarray],
                      step: P.Step) -> None:

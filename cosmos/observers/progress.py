@@ -59,12 +59,20 @@ class Progress:
 
 
 class RealTimePacer:
-    """Keeps simulated time from running ahead of wall time (``--realtime``)."""
+    """Keeps simulated time from running ahead of wall time (``--realtime``, the view, the REPL).
 
-    def __init__(self, every: int = 10) -> None:
+    Args:
+        every: ticks between looks at the wall clock.
+        slack: how far [s] the arm may fall behind the wall clock (a slow machine, a stall)
+            before the pacer gives up that lead: it then paces from where the arm is, rather
+            than letting it run as fast as it can until it has caught up.
+    """
+
+    def __init__(self, every: int = 10, slack: float = 0.2) -> None:
         self.every = every
+        self.slack = slack
         self._count = 0
-        self._origin: tuple[float, float] | None = None
+        self._origin: tuple[float, float] | None = None  # (wall, simulated) [s]
 
     def on_tick(self, loop: ServoLoop) -> None:
         """Every ``every`` ticks, sleep until the wall clock catches up with the arm."""
@@ -76,5 +84,7 @@ class RealTimePacer:
             self._origin = (now, loop.t)
             return
         ahead = (loop.t - self._origin[1]) - (now - self._origin[0])
-        if ahead > 0:
+        if ahead > 0.0:
             time.sleep(ahead)
+        elif ahead < -self.slack:
+            self._origin = (now, loop.t)

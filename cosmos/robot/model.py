@@ -110,6 +110,15 @@ class Robot:
         self.model.frames[self.tool_frame] = frame
         self._tool_offset = np.array(frame.placement.translation)
 
+    def tool_placement(self, q: np.ndarray, data: pin.Data | None = None) -> pin.SE3:
+        """The tool point's placement in the base frame at joint angles ``q`` (n,) [rad].
+
+        Computed in ``data`` (default: a new one), of which the result is a part when given.
+        """
+        data = data if data is not None else self.model.createData()
+        pin.forwardKinematics(self.model, data, q)
+        return pin.updateFramePlacement(self.model, data, self._tool)
+
     def copy(self) -> Robot:
         """An independent copy with its own ``pinocchio.Model`` (so its tool can differ)."""
         return Robot(self.spec, self.tool_offset, pin.Model(self.model))

@@ -145,8 +145,7 @@ class Simulator:
 
     def tool_pose(self) -> pin.SE3:
         """The tool point's pose in the base frame."""
-        pin.forwardKinematics(self.model, self.data, self.q)
-        return pin.updateFramePlacement(self.model, self.data, self.robot.tool_frame)
+        return self.robot.tool_placement(self.q, self.data)
 
     def tool_velocity(self) -> np.ndarray:
         """The tool point's twist ``(v, omega)`` (6,) [m/s, rad/s], base frame."""
