@@ -11,8 +11,6 @@ the ``plot`` subcommand runs.
 
 from __future__ import annotations
 
-import re
-import warnings
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +20,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
 from cosmos.errors import CosmosError
-from cosmos.observers.trace import columns, read_trace
+from cosmos.observers.trace import read_trace
 from cosmos.robot import puma560_spec
 
 __all__ = ["plot_trace"]
@@ -96,52 +94,10 @@ def plot_trace(trace: str | Path, output: str | Path) -> Path:
 
 def _load(trace: Path) -> dict[str, np.ndarray]:
     """The trace's columns, after checking that it is a COSMOS trace with at least one row."""
-    try:
-        with trace.open("rb") as f:
-            header = f.readline().decode("ascii", errors="replace").strip()
-            empty = not f.read(4096).strip()
-    except OSError as error:
-        raise CosmosError(f"cannot read '{trace}': {error.strerror or error}") from None
-    names = header.split(",")
-    n = sum(name.startswith("tau") for name in names)
-    if names != columns(n):
-        if not header:
-            found = "its first line is empty"
-        elif not header.isprintable():
-            found = "its first line is not text"
-        else:
-            found = f"its header is '{header if len(header) <= 60 else header[:57] + '...'}'"
-        raise CosmosError(f"'{trace}' is not a COSMOS trace: {found}, expected "
-                          f"'{','.join(columns(6)[:5])},...' as written by cosmos run --trace")
-    if empty:
-        raise CosmosError(f"'{trace}' is an empty trace: it has a header and no rows")
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # numpy warns of blank lines before it fails
-            data = read_trace(trace)
-    except UnicodeDecodeError:
-        raise CosmosError(f"'{trace}' is not a COSMOS trace: its rows hold bytes that are not "
-                          "ASCII text") from None
-    except (ValueError, IndexError) as error:  # rows of another width than the header
-        raise CosmosError(f"'{trace}' is not a COSMOS trace: {_width_error(error, len(names))}"
-                          ) from None
-    except OSError as error:
-        raise CosmosError(f"cannot read '{trace}': {error.strerror or error}") from None
+    data = read_trace(trace)
     if len(data["t"]) == 0:
         raise CosmosError(f"'{trace}' is an empty trace: it has a header and no rows")
-    if not np.all(np.isfinite(data["t"])):
-        raise CosmosError(f"'{trace}' is not a COSMOS trace: its t column has cells that are "
-                          "not numbers")
     return data
-
-
-def _width_error(error: Exception, width: int) -> str:
-    """What is wrong with rows that numpy could not read into ``width`` columns."""
-    found = re.search(r"Line #(\d+) \(got (\d+) columns", str(error))
-    if found is None:  # every row has the same, smaller width
-        return f"its rows do not have the {width} columns of its header"
-    line, got = int(found[1]) + 1, int(found[2])  # numpy counts the lines after the header
-    return f"line {line} has {got} columns where the header has {width}"
 
 
 def _plot_path(axes: Axes, data: dict[str, np.ndarray]) -> None:

@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import re
+from pathlib import Path
+
 import numpy as np
 import pytest
 
+from cosmos.errors import CosmosError
 from cosmos.observers.trace import Trace, _format_rows, columns, read_trace
 from cosmos.session import simulated_loop
 
@@ -58,3 +62,23 @@ def test_a_run_s_rows_come_back_from_the_file(tmp_path):
     assert np.all(np.isnan(data["clearance"]))  # no obstacle: the cells are empty
     assert np.allclose(data["yd"], target[1], atol=1e-6)
     assert data["y"][-1] > data["y"][0] + 0.005  # the arm moved toward it
+
+
+def test_read_trace_refuses_what_is_not_a_trace(tmp_path: Path) -> None:
+    header = ",".join(columns(6))
+    cases = {
+        "other.csv": ("a,b\n1,2\n", "its header is 'a,b'"),
+        "narrow.csv": (header + "\n" + "1," * 10 + "1\n", "do not have the 34 columns"),
+        "ragged.csv": (header + "\n" + ",".join(["1"] * 34) + "\n1,2\n",
+                       "line 3 has 2 columns where the header has 34"),
+        "times.csv": (header + "\n" + ",".join(["x"] + ["1"] * 33) + "\n",
+                      "its t column has cells that are not numbers"),
+    }
+    for name, (text, words) in cases.items():
+        (tmp_path / name).write_text(text)
+        with pytest.raises(CosmosError, match=re.escape(words)):
+            read_trace(tmp_path / name)
+    with pytest.raises(CosmosError, match="cannot read"):
+        read_trace(tmp_path / "missing.csv")
+    (tmp_path / "empty.csv").write_text(header + "\n")
+    assert read_trace(tmp_path / "empty.csv")["t"].shape == (0,)

@@ -15,6 +15,8 @@ writer, so a run that fails still leaves every row up to its failure on disk.
 from __future__ import annotations
 
 import math
+import re
+import warnings
 from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from typing import IO, TYPE_CHECKING, Any
@@ -23,6 +25,7 @@ import numba
 import numpy as np
 
 from cosmos.control import _law
+from cosmos.errors import CosmosError
 
 if TYPE_CHECKING:
     from cosmos.servo import ServoLoop
@@ -196,10 +199,58 @@ class Trace:
 
 
 def read_trace(path: str | Path) -> dict[str, np.ndarray]:
-    """Read a trace CSV back as columns (empty clearance cells become NaN)."""
-    with Path(path).open(encoding="ascii") as f:
-        names = f.readline().strip().split(",")
-        data = np.genfromtxt(f, delimiter=",", ndmin=2, missing_values="", filling_values=np.nan)
+    """Read a trace CSV back as columns (empty clearance cells become NaN).
+
+    Raises:
+        CosmosError: the file cannot be read, or is not a trace that ``cosmos run --trace``
+            wrote (its header, the width of a row, or a time that is not a number); the
+            message says which, and where.
+    """
+    trace = Path(path)
+    try:
+        with trace.open("rb") as f:
+            header = f.readline().decode("ascii", errors="replace").strip()
+    except OSError as error:
+        raise CosmosError(f"cannot read '{trace}': {error.strerror or error}") from None
+    names = header.split(",")
+    if names != columns(sum(name.startswith("tau") for name in names)):
+        if not header:
+            found = "its first line is empty"
+        elif not header.isprintable():
+            found = "its first line is not text"
+        else:
+            found = f"its header is '{header if len(header) <= 60 else header[:57] + '...'}'"
+        raise CosmosError(f"'{trace}' is not a COSMOS trace: {found}, expected "
+                          f"'{','.join(columns(6)[:5])},...' as written by cosmos run --trace")
+    try:
+        with trace.open(encoding="ascii") as f, warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # numpy warns of an empty body, or blank lines
+            f.readline()
+            data = np.genfromtxt(f, delimiter=",", ndmin=2, missing_values="",
+                                 filling_values=np.nan)
+    except UnicodeDecodeError:
+        raise CosmosError(f"'{trace}' is not a COSMOS trace: its rows hold bytes that are not "
+                          "ASCII text") from None
+    except (ValueError, IndexError) as error:  # rows of another width than the header
+        raise CosmosError(f"'{trace}' is not a COSMOS trace: {_width_error(error, len(names))}"
+                          ) from None
+    except OSError as error:
+        raise CosmosError(f"cannot read '{trace}': {error.strerror or error}") from None
     if data.size == 0:
         data = np.zeros((0, len(names)))
+    elif data.shape[1] != len(names):
+        raise CosmosError(f"'{trace}' is not a COSMOS trace: its rows do not have the "
+                          f"{len(names)} columns of its header")
+    if not np.all(np.isfinite(data[:, 0])):
+        raise CosmosError(f"'{trace}' is not a COSMOS trace: its t column has cells that are "
+                          "not numbers")
     return {name: data[:, i] for i, name in enumerate(names)}
+
+
+def _width_error(error: Exception, width: int) -> str:
+    """What is wrong with rows that numpy could not read into ``width`` columns."""
+    found = re.search(r"Line #(\d+) \(got (\d+) columns", str(error))
+    if found is None:  # every row has the same, smaller width
+        return f"its rows do not have the {width} columns of its header"
+    line, got = int(found[1]) + 1, int(found[2])  # numpy counts the lines after the header
+    return f"line {line} has {got} columns where the header has {width}"
