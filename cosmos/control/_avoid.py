@@ -41,12 +41,12 @@ from cosmos.control._linalg import capped_inverse3, cholesky, cholesky_solve
 RHO_MIN = 1e-3
 
 
-@numba.njit(cache=True, nogil=True)
-def joint_limits(q, limits, A, eta, rho_0, tau):
+@numba.njit(cache=True, nogil=True, inline="always")
+def joint_limits(q, limits, A, eta, rho_0, tau, n):
     """Add the joint limits' repulsion to ``tau`` (``limits``: (2, n), lower then upper)."""
     if rho_0 <= 0.0:
         return
-    for i in range(q.size):
+    for i in range(n):
         below = q[i] - limits[0, i]
         above = limits[1, i] - q[i]
         rho = min(below, above)

@@ -1,7 +1,9 @@
 """Small dense linear algebra for the compiled kernels: Cholesky, solves, a capped inverse.
 
 The matrices of a servo tick are 6x6 or smaller; written out as loops they cost a fraction of
-a microsecond, where a LAPACK call through NumPy costs several.
+a microsecond, where a LAPACK call through NumPy costs several. The factorisation and the
+solves are inlined where they are called, so that a caller's known sizes (6 joints) reach
+their loops.
 """
 
 from __future__ import annotations
@@ -12,7 +14,7 @@ import numba
 import numpy as np
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, inline="always")
 def cholesky(M, m, L):
     """Lower Cholesky factor of the leading m x m block of M into L; False if not positive."""
     for j in range(m):
@@ -33,7 +35,7 @@ def cholesky(M, m, L):
     return True
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, inline="always")
 def cholesky_solve(L, n, B, ncols, X):
     """Solve (L L^T) X = B for the first ncols columns of B (n x ncols) into X."""
     for c in range(ncols):
@@ -49,7 +51,7 @@ def cholesky_solve(L, n, B, ncols, X):
             X[i, c] = s / L[i, i]
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, inline="always")
 def capped_inverse(S, m, max_inertia, out):
     """The inverse of ``S`` (m, m), its eigenvalues capped at ``max_inertia``; True if capped.
 

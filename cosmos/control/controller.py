@@ -182,7 +182,7 @@ class OperationalSpaceController:
         _law.law_tick(eedp.A, eedp.b_minus_g, eedp.J, eedp.h, eedp.position, eedp.rotation, q,
                       dq, setpoint.cartesian, 6, False, ws.params, ws.Lambda, ws.Jbar, ws.mu, ws.p,
                       ws.gains, ws.posture, ws.posture_kp, ws.state, ws.tau, ws.constraint,
-                      ws.limits)
+                      ws.limits, q.size)
         eedp.settle(_law.REGULAR, 6, q)
         return True
 

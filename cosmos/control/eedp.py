@@ -154,7 +154,7 @@ class ExactEEDP:
         self.kinematics(q, dq)
         status = _law.end_effector_dynamics(
             self.A, self.b_minus_g, self.gravity_torque, self.J, self.h, m, self.scale,
-            self.max_inertia, self._Lambda, self._Jbar, self._mu, self._p)
+            self.max_inertia, self._Lambda, self._Jbar, self._mu, self._p, self.model.nv)
         self.settle(status, m, q)
 
     def settle(self, status: int, m: int, q: np.ndarray) -> None:
