@@ -276,7 +276,17 @@ def obstacles(t, rows, count, frames, capsules, radii, J, A, eta, max_inertia, t
         exact (``nearest`` holds exact values for the pairs within their margin and for the
         nearest pair; the others may be lower bounds).
     """
-    n = A.shape[0]
+    if A.shape[0] == 6:  # the PUMA: the loops' bounds known when compiled
+        return _obstacles(t, rows, count, frames, capsules, radii, J, A, eta, max_inertia, tau,
+                          nearest, 6)
+    return _obstacles(t, rows, count, frames, capsules, radii, J, A, eta, max_inertia, tau,
+                      nearest, A.shape[0])
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _obstacles(t, rows, count, frames, capsules, radii, J, A, eta, max_inertia, tau, nearest,
+               n):
+    """:func:`obstacles` for ``n`` joints."""
     smallest = math.inf
     if count == 0:
         return smallest
