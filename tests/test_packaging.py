@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
 import tomllib
 from importlib import resources
 from pathlib import Path
@@ -29,3 +31,16 @@ def test_every_subpackage_is_listed_for_installation():
 def test_version_is_the_project_s():
     project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
     assert cosmos.__version__ == project["version"]
+
+
+def test_checking_a_program_loads_no_dynamics_nor_view() -> None:
+    # `cosmos check` must answer within half a second: the language stays clear of Pinocchio
+    # (about 0.1 s to load), numba and Meshcat, which only running a program needs.
+    code = ("import sys, io; from cosmos.cli import main; "
+            "status = main(['check', '-'], stdin=io.StringIO('MOVE TO (0.5, 0.1, 0.4) "
+            "ORIENT RPY (180, 0, 90) IN 2 S\\n'), stdout=io.StringIO()); "
+            "print(status, sorted(m for m in ('pinocchio', 'numba', 'meshcat') "
+            "if m in sys.modules))")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                            check=True)
+    assert result.stdout.split(maxsplit=1) == ["0", "[]\n"]

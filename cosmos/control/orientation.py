@@ -12,9 +12,11 @@ rotation vector of :math:`R R_d^T` (base frame), taken on the shortest arc:
           \frac{\epsilon}{\lVert\epsilon\rVert},
           \quad (\eta, \epsilon) = \pm\, q \otimes q_d^{*},\ \eta \ge 0
 
-The conversions and products are Pinocchio's; the servo tick's compiled kernels
-(:mod:`cosmos.control._law`) do the quaternion of the tool's rotation and this error vector
-themselves, as compiled code cannot call Pinocchio.
+These few conversions are written here rather than taken from Pinocchio (``pin.Quaternion``,
+``exp3``, ``log3``, ``rpy``; the tests check them against it) because the language's compiler
+uses them: ``cosmos check`` then runs without loading Pinocchio, which alone takes about
+0.1 s of its 0.5 s. The servo tick's compiled kernels (:mod:`cosmos.control._law`) have their
+own copies, as compiled code cannot call either.
 """
 
 from __future__ import annotations
@@ -23,7 +25,6 @@ import math
 
 import numpy as np
 import numpy.typing as npt
-import pinocchio as pin
 
 from cosmos import _checks
 from cosmos.errors import ArgumentError
@@ -32,18 +33,40 @@ from cosmos.errors import ArgumentError
 def quat_from_matrix(rotation: npt.ArrayLike) -> np.ndarray:
     """Unit quaternion ``(w, x, y, z)`` of a rotation matrix (3, 3), with ``w >= 0``.
 
-    Pinocchio's (Eigen's) conversion: the largest of the four squared components is taken
-    from the diagonal, the others from the off-diagonal terms (Shepperd's method), so that no
-    rotation loses precision.
+    Shepperd's method: the largest of the four squared components is taken from the
+    diagonal, the others from the off-diagonal terms, so that no rotation loses precision.
     """
-    x, y, z, w = pin.Quaternion(np.asarray(rotation, dtype=float)).normalized().coeffs()
-    return np.array([w, x, y, z] if w >= 0.0 else [-w, -x, -y, -z])
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = np.asarray(rotation, dtype=float).tolist()
+    trace = r00 + r11 + r22
+    if trace > 0.0:
+        r = math.sqrt(1.0 + trace)
+        s = 0.5 / r
+        q = [0.5 * r, (r21 - r12) * s, (r02 - r20) * s, (r10 - r01) * s]
+    elif r00 >= r11 and r00 >= r22:
+        r = math.sqrt(1.0 + r00 - r11 - r22)
+        s = 0.5 / r
+        q = [(r21 - r12) * s, 0.5 * r, (r01 + r10) * s, (r02 + r20) * s]
+    elif r11 >= r22:
+        r = math.sqrt(1.0 + r11 - r00 - r22)
+        s = 0.5 / r
+        q = [(r02 - r20) * s, (r01 + r10) * s, 0.5 * r, (r12 + r21) * s]
+    else:
+        r = math.sqrt(1.0 + r22 - r00 - r11)
+        s = 0.5 / r
+        q = [(r10 - r01) * s, (r02 + r20) * s, (r12 + r21) * s, 0.5 * r]
+    wxyz = np.array(q)
+    wxyz /= np.linalg.norm(wxyz)
+    return wxyz if wxyz[0] >= 0.0 else -wxyz
 
 
 def matrix_from_quat(quat: npt.ArrayLike) -> np.ndarray:
     """Rotation matrix (3, 3) of a unit quaternion ``(w, x, y, z)``."""
     w, x, y, z = np.asarray(quat, dtype=float).tolist()
-    return pin.Quaternion(w, x, y, z).toRotationMatrix()
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ])
 
 
 def normalize_quat(quat: npt.ArrayLike, name: str = "quaternion") -> np.ndarray:
@@ -57,8 +80,14 @@ def normalize_quat(quat: npt.ArrayLike, name: str = "quaternion") -> np.ndarray:
 
 def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton product ``a ⊗ b`` of two quaternions ``(w, x, y, z)``."""
-    x, y, z, w = (pin.Quaternion(*a) * pin.Quaternion(*b)).coeffs()
-    return np.array([w, x, y, z])
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return np.array([
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    ])
 
 
 def quat_conjugate(q: np.ndarray) -> np.ndarray:
@@ -68,7 +97,12 @@ def quat_conjugate(q: np.ndarray) -> np.ndarray:
 
 def quat_from_rotation_vector(rotvec: npt.ArrayLike) -> np.ndarray:
     """Unit quaternion of the rotation ``theta * u`` given as a rotation vector (3,) [rad]."""
-    return quat_from_matrix(pin.exp3(np.asarray(rotvec, dtype=float)))
+    v = np.asarray(rotvec, dtype=float)
+    angle = float(np.linalg.norm(v))
+    if angle < 1e-12:
+        return np.array([1.0, 0.5 * v[0], 0.5 * v[1], 0.5 * v[2]]) / math.sqrt(1 + 0.25 * angle**2)
+    s = math.sin(0.5 * angle) / angle
+    return np.array([math.cos(0.5 * angle), s * v[0], s * v[1], s * v[2]])
 
 
 def quat_from_axis_angle(axis: npt.ArrayLike, angle: float) -> np.ndarray:
@@ -78,11 +112,15 @@ def quat_from_axis_angle(axis: npt.ArrayLike, angle: float) -> np.ndarray:
 
 
 def rotation_vector(q: np.ndarray) -> np.ndarray:
-    """Rotation vector ``theta * u`` (3,) [rad] of a unit quaternion, on the shortest arc.
-
-    Pinocchio's logarithm of the rotation: ``0 <= theta <= pi``, whatever the quaternion's sign.
-    """
-    return pin.log3(matrix_from_quat(q))
+    """Rotation vector ``theta * u`` (3,) [rad] of a unit quaternion, on the shortest arc."""
+    w, x, y, z = q
+    if w < 0.0:
+        w, x, y, z = -w, -x, -y, -z
+    s = math.sqrt(x * x + y * y + z * z)
+    if s < 1e-12:
+        return np.array([2.0 * x, 2.0 * y, 2.0 * z])
+    k = 2.0 * math.atan2(s, w) / s
+    return np.array([k * x, k * y, k * z])
 
 
 def orientation_error(q_current: np.ndarray, q_desired: np.ndarray) -> np.ndarray:
@@ -96,18 +134,22 @@ def orientation_error(q_current: np.ndarray, q_desired: np.ndarray) -> np.ndarra
 
 def quat_from_rpy(roll: float, pitch: float, yaw: float) -> np.ndarray:
     """Quaternion of ``R = Rz(yaw) Ry(pitch) Rx(roll)`` (fixed base axes x, y, z; URDF) [rad]."""
-    return quat_from_matrix(pin.rpy.rpyToMatrix(float(roll), float(pitch), float(yaw)))
+    half = [0.5 * float(a) for a in (roll, pitch, yaw)]
+    cr, cp, cy = (math.cos(h) for h in half)
+    sr, sp, sy = (math.sin(h) for h in half)
+    q = np.array([cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+                  cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy])
+    return q if q[0] >= 0.0 else -q
 
 
 def rpy_from_quat(q: npt.ArrayLike) -> np.ndarray:
     """``(roll, pitch, yaw)`` [rad] of a quaternion, inverse of :func:`quat_from_rpy`.
 
     Pitch is in [-pi/2, pi/2]; at pitch = +-pi/2 (where roll and yaw turn about one axis)
-    the roll is reported as 0 and the yaw carries the whole turn (Pinocchio's
-    ``matrixToRpy`` splits it between them).
+    the roll is reported as 0 and the yaw carries the whole turn.
     """
     R = matrix_from_quat(q)
+    pitch = math.atan2(-R[2, 0], math.hypot(R[0, 0], R[1, 0]))
     if math.hypot(R[0, 0], R[1, 0]) < 1e-9:
-        pitch = math.atan2(-R[2, 0], math.hypot(R[0, 0], R[1, 0]))
         return np.array([0.0, pitch, math.atan2(-R[0, 1], R[1, 1])])
-    return pin.rpy.matrixToRpy(R)
+    return np.array([math.atan2(R[2, 1], R[2, 2]), pitch, math.atan2(R[1, 0], R[0, 0])])
