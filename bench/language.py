@@ -2,7 +2,8 @@
 
 Prints
   (a) parse + compile throughput [program lines / s] on a generated 10 000-line program,
-      and Lark's own throughput on the same text and grammar, measured in the same run,
+      and Lark's own throughput on the same text and grammar, measured in the same run; the
+      same two on the example programs of programs/,
   (b) the wall time of `cosmos check` on a small program, a new process each time (Python
       start-up and imports included),
   (c) the real-time factor of a headless `cosmos run` of a program with 20 s of motion at
@@ -92,6 +93,25 @@ def main(argv: list[str] | None = None) -> int:
     alone = statistics.median(times)
     print(f"      Lark alone on the same text (its own tree): {lines / alone:,.0f} lines/s; "
           f"parse + compile take {best / alone:.2f} x its time")
+
+    # The same on the example programs as they are written (comments, blank lines, long
+    # statements), each parsed and compiled as its own program.
+    examples = [path.read_text() for path in sorted(SMALL.parent.glob("*.cos"))]
+    example_lines = sum(text.count("\n") for text in examples)
+    times, bare_times = [], []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        for text in examples:
+            parse_and_compile(text)
+        times.append(time.perf_counter() - start)
+        start = time.perf_counter()
+        for text in examples:
+            bare.parse(text)
+        bare_times.append(time.perf_counter() - start)
+    ours, theirs = statistics.median(times), statistics.median(bare_times)
+    print(f"      the {len(examples)} example programs ({example_lines} lines): parse + compile "
+          f"{example_lines / ours:,.0f} lines/s, Lark alone {example_lines / theirs:,.0f} "
+          f"lines/s")
 
     command = [sys.executable, "-m", "cosmos"]
     walls = []
