@@ -5,7 +5,9 @@ Prints, for the PUMA 560 at a non-singular configuration:
   (b) the median time of pinocchio.computeAllTerms measured in the same run, and the ratio,
   (c) the real-time factor (simulated s per wall s) of a closed loop at 1000 Hz, trace on
       and off, for the default integration step and for one step per servo period, in rounds
-      interleaved with computeAllTerms, and the closed-loop tick as a multiple of it,
+      interleaved with computeAllTerms (each round runs 3/rounds of the seconds below, so
+      (c) simulates three times the seconds in all), and the closed-loop tick as a multiple of
+      it,
   (d) the tick with three obstacles active near the arm (every link checked against each)
       against the tick without, measured in the same run.
 

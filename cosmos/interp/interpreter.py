@@ -63,7 +63,8 @@ class Interpreter:
         loop: the servo loop, at rest at the start of the run.
         stdout: where PRINT writes.
         tolerances: completion criteria and allowances.
-        on_tick: called after every tick (pacing, progress); None for none.
+        on_tick: called after every tick (the REPL stops a statement from it on Ctrl-C);
+            None for none. (Pacing and progress are the loop's observers.)
 
     Attributes:
         hold: the set-point the arm holds between motions (a :class:`Pose`).

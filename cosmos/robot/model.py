@@ -113,7 +113,8 @@ class Robot:
     def tool_placement(self, q: np.ndarray, data: pin.Data | None = None) -> pin.SE3:
         """The tool point's placement in the base frame at joint angles ``q`` (n,) [rad].
 
-        Computed in ``data`` (default: a new one), of which the result is a part when given.
+        ``data`` (default: a new one) is where the kinematics are computed; the placement
+        returned is a copy, which later calls on the same ``data`` leave as it is.
         """
         data = data if data is not None else self.model.createData()
         pin.forwardKinematics(self.model, data, q)
