@@ -26,6 +26,7 @@ from pathlib import Path
 
 from lark import Lark
 
+from cosmos.eedp_report import median_us
 from cosmos.lang.compiler import compile_program
 from cosmos.lang.parser import _grammar_text, parse_all
 
@@ -73,24 +74,14 @@ def main(argv: list[str] | None = None) -> int:
     source = generated_program(10_000)
     lines = source.count("\n")
     parse_and_compile(source)  # warm up
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        parse_and_compile(source)
-        times.append(time.perf_counter() - start)
-    best = statistics.median(times)
+    best = median_us(lambda: parse_and_compile(source), repeats=repeats, batch=1) * 1e-6
     print(f"  (a) parse + compile: {lines} lines in {best * 1e3:.0f} ms: "
           f"{lines / best:,.0f} lines/s (median of {repeats})")
     # The baseline in the same run: Lark alone on the same text, LALR with the contextual
     # lexer and the same grammar, building its own tree (no syntax tree, no compiler).
     bare = Lark(_grammar_text(), parser="lalr", lexer="contextual")
     bare.parse(source)
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        bare.parse(source)
-        times.append(time.perf_counter() - start)
-    alone = statistics.median(times)
+    alone = median_us(lambda: bare.parse(source), repeats=repeats, batch=1) * 1e-6
     print(f"      Lark alone on the same text (its own tree): {lines / alone:,.0f} lines/s; "
           f"parse + compile take {best / alone:.2f} x its time")
 
@@ -98,20 +89,13 @@ def main(argv: list[str] | None = None) -> int:
     # statements), each parsed and compiled as its own program.
     examples = [path.read_text() for path in sorted(SMALL.parent.glob("*.cos"))]
     example_lines = sum(text.count("\n") for text in examples)
-    times, bare_times = [], []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        for text in examples:
-            parse_and_compile(text)
-        times.append(time.perf_counter() - start)
-        start = time.perf_counter()
-        for text in examples:
-            bare.parse(text)
-        bare_times.append(time.perf_counter() - start)
-    ours, theirs = statistics.median(times), statistics.median(bare_times)
+    ours = median_us(lambda: [parse_and_compile(text) for text in examples], repeats=repeats,
+                     batch=1)
+    theirs = median_us(lambda: [bare.parse(text) for text in examples], repeats=repeats,
+                       batch=1)
     print(f"      the {len(examples)} example programs ({example_lines} lines): parse + compile "
-          f"{example_lines / ours:,.0f} lines/s, Lark alone {example_lines / theirs:,.0f} "
-          f"lines/s")
+          f"{example_lines / ours * 1e6:,.0f} lines/s, Lark alone "
+          f"{example_lines / theirs * 1e6:,.0f} lines/s")
 
     command = [sys.executable, "-m", "cosmos"]
     walls = []

@@ -36,14 +36,14 @@ from cosmos.observers.trace import Trace
 from cosmos.plan.trajectory import CartesianLine
 from cosmos.robot import puma560
 from cosmos.servo import ServoLoop
+from cosmos.session import simulated_loop
 from cosmos.sim import Simulator
 
 
 def closed_loop_rtf(dt: float, seconds: float, trace_dir: Path | None) -> float:
     """Real-time factor of the servo loop running back-and-forth moves for ``seconds``."""
-    robot = puma560()
-    arm = Simulator(robot, dt=dt, period=1e-3)
-    loop = ServoLoop(OperationalSpaceController(robot), arm, 1000.0)
+    loop = simulated_loop(1000.0, max_step=dt)
+    robot, arm = loop.controller.robot, loop.arm
     pose = arm.tool_pose()
     p0, q0 = pose.translation.copy(), ori.quat_from_matrix(pose.rotation)
     there = CartesianLine(p0, q0, p0 + [0.0, 0.2, -0.1], q0, 1.0).samples(1000.0)

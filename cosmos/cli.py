@@ -219,7 +219,8 @@ def _run(args: argparse.Namespace, stdin: TextIO, stdout: TextIO, stderr: TextIO
             stderr.write(f"view: {view.url}\n")
             stderr.flush()
         loop.observers.append(view)
-    loop.observers.append(progress)
+    if progress.enabled:  # (on a terminal only: off it, it would be called for nothing)
+        loop.observers.append(progress)
     if args.realtime or args.view:
         loop.observers.append(RealTimePacer())
     interpreter = Interpreter(loop, stdout=stdout)

@@ -105,6 +105,11 @@ def arithmetic(source: A.Approximation) -> tuple[int, int, str]:
     return terms, terms - 1, f"{terms} terms (monomials shared)"
 
 
+def kilobytes(numbers: int) -> float:
+    """The memory [KB] of ``numbers`` stored values at 4 bytes each (as the paper counts)."""
+    return numbers * 4 / 1024
+
+
 def median_us(fn: Callable[[], object], repeats: int = 7, batch: int = 300) -> float:
     """Median over ``repeats`` batches of ``batch`` calls of the time of one call of ``fn`` [us]."""
     samples = []
@@ -155,7 +160,7 @@ class Row:
     @property
     def kb(self) -> float:
         """Memory [KB] at 4 bytes a number."""
-        return self.stored * 4 / 1024
+        return kilobytes(self.stored)
 
 
 def tour_errors(source: A.Approximation | None, program: str = TOUR) -> Outcome:
@@ -322,6 +327,6 @@ def main_fit(kind: str, out_path: str | None, levels: int, order: int, nodes: in
     path = Path(out_path) if out_path else default_path(kind)
     path.parent.mkdir(parents=True, exist_ok=True)
     source.save(path)
-    stdout.write(f"{path}: {source.kind}, {source.stored * 4 / 1024:.0f} KB, fitted in "
+    stdout.write(f"{path}: {source.kind}, {kilobytes(source.stored):.0f} KB, fitted in "
                  f"{time.perf_counter() - start:.1f} s\n")
     return 0

@@ -146,11 +146,9 @@ class Runner:
                     job.done.set()
 
     def _hold(self) -> None:
-        """Servo the hold for a few ticks (the interruption flag means nothing here)."""
+        """Servo the hold for a few ticks (a Ctrl-C stops only a running statement)."""
         try:
             self.interpreter.hold_for(10 / self.loop.rate)
-        except Interrupted:
-            pass
         except CosmosError:
             self.interpreter.hold_where_it_is()
 

@@ -149,6 +149,12 @@ def check(source: str | bytes, tmp_path: Path, name: str = "bad.cos") -> tuple[i
     return status, err.getvalue()
 
 
+def positions(err: str) -> list[tuple[int, int]]:
+    """The (line, column) of every error header in a report, in order."""
+    headers = [HEADER.match(line) for line in err.splitlines()]
+    return [(int(h["line"]), int(h["col"])) for h in headers if h]
+
+
 @pytest.mark.parametrize("name, source, line, column, words", CASES,
                          ids=[c[0] for c in CASES])
 def test_bad_program_is_reported_at_its_line_and_column(tmp_path, name, source, line, column,
@@ -187,8 +193,7 @@ def test_every_error_in_a_program_is_reported_in_one_pass(tmp_path):
     ]) + "\n"
     status, err = check(source, tmp_path)
     assert status == 2
-    headers = [HEADER.match(line) for line in err.splitlines()]
-    found = [(int(h["line"]), int(h["col"])) for h in headers if h]
+    found = positions(err)
     assert found == [(2, 9), (4, 13), (5, 9), (6, 1)]
     assert err.rstrip().endswith("4 errors")
 
@@ -202,8 +207,7 @@ def test_a_block_without_end_does_not_hide_the_other_errors(tmp_path):
     ]) + "\n"
     status, err = check(source, tmp_path)
     assert status == 2
-    headers = [HEADER.match(line) for line in err.splitlines()]
-    found = [(int(h["line"]), int(h["col"])) for h in headers if h]
+    found = positions(err)
     assert found == [(1, 9), (2, 1), (3, 17), (4, 10)]
     assert "REPEAT at line 2 has no END" in err
 

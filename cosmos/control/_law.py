@@ -316,34 +316,52 @@ def joint_law(A, b_minus_g, q, dq, joints, kp, kv, tau):
 
 # -- one call per tick ---------------------------------------------------------------------
 # Calling a compiled kernel costs about 0.1-0.2 us per argument here, as much as the
-# arithmetic of a tick; so a tick of the exact EEDPs and the law is one call. (One flat
-# buffer with views taken inside the kernel would save the arguments, but the views' loops
-# ran 40 % slower than loops over separate arrays.)
+# arithmetic of a tick; so a tick is one call, on one buffer that holds the controller's
+# arrays, whose views the kernel takes (with the joint count known when compiled, for the
+# PUMA, the loops over those views are as fast as over separate arrays).
 
 #: Indices into the workspace's ``params``.
 MAX_INERTIA, NULL_KV, FREE_KV, A_MAX, LIMIT_ETA, LIMIT_RANGE = range(6)
 
 
 @numba.njit(cache=True, nogil=True)
-def _offsets(n):
-    """Where each array of a :class:`Workspace` of ``n`` joints starts in its buffer; its end."""
-    Lam = 0
-    Jbar = Lam + 36
-    mu = Jbar + 6 * n
-    p = mu + 6
-    state = p + 6
-    tau = state + 33
-    posture = tau + n
-    posture_kp = posture + n
-    gains = posture_kp + n
-    scale = gains + 72
-    params = scale + 6
-    constraint = params + 6
-    limits = constraint + geometry.CONSTRAINT_ROW
-    J = limits + 2 * n
-    h = J + 6 * n
+def _size(n):
+    """The length of a :class:`Workspace`'s buffer for ``n`` joints."""
+    return 36 + 6 * n + 6 + 6 + 33 + 3 * n + 72 + 6 + 6 + geometry.CONSTRAINT_ROW + 8 * n + 6
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _views(buffer, n):
+    """The arrays of a :class:`Workspace` of ``n`` joints, as views of its ``buffer``.
+
+    In order: Lambda (6, 6), Jbar (n, 6), mu (6,), p (6,), state (33,), tau (n,), posture (n,),
+    posture_kp (n,), gains (6, 12), scale (6,), params (6,), constraint, limits (2, n),
+    J (6, n), h (6,).
+    """
+    at = 0
+    Lam = buffer[at:at + 36].reshape((6, 6))
+    at += 36
+    Jbar = buffer[at:at + 6 * n].reshape((n, 6))
+    at += 6 * n
+    mu = buffer[at:at + 6]
+    p = buffer[at + 6:at + 12]
+    state = buffer[at + 12:at + 45]
+    at += 45
+    tau = buffer[at:at + n]
+    posture = buffer[at + n:at + 2 * n]
+    posture_kp = buffer[at + 2 * n:at + 3 * n]
+    at += 3 * n
+    gains = buffer[at:at + 72].reshape((6, 12))
+    scale = buffer[at + 72:at + 78]
+    params = buffer[at + 78:at + 84]
+    at += 84
+    constraint = buffer[at:at + geometry.CONSTRAINT_ROW]
+    at += geometry.CONSTRAINT_ROW
+    limits = buffer[at:at + 2 * n].reshape((2, n))
+    J = buffer[at + 2 * n:at + 8 * n].reshape((6, n))
+    h = buffer[at + 8 * n:at + 8 * n + 6]
     return (Lam, Jbar, mu, p, state, tau, posture, posture_kp, gains, scale, params, constraint,
-            limits, J, h, h + 6)
+            limits, J, h)
 
 
 class Workspace:
@@ -368,28 +386,26 @@ class Workspace:
     """
 
     def __init__(self, n: int) -> None:
-        at = _offsets(n)
-        self.buffer = np.zeros(at[-1])
-        shapes = [(6, 6), (n, 6), (6,), (6,), (33,), (n,), (n,), (n,), (6, 12), (6,), (6,),
-                  (geometry.CONSTRAINT_ROW,), (2, n), (6, n), (6,)]
-        views = [self.buffer[at[i]:at[i + 1]].reshape(shape) for i, shape in enumerate(shapes)]
+        self.buffer = np.zeros(_size(n))
         (self.Lambda, self.Jbar, self.mu, self.p, self.state, self.tau, self.posture,
          self.posture_kp, self.gains, self.scale, self.params, self.constraint, self.limits,
-         self.J, self.h) = views
+         self.J, self.h) = _views(self.buffer, n)
         self.scale[:] = 1.0
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def exact_tick(A, b_minus_g, g_hold, J, h, position, R, q, dq, sp, m, scale, params, Lam,
-               Jbar, mu, p, gains, posture, posture_kp, state, tau, constraint, limits, n):
-    """One tick of the exact EEDPs, the law and the joint limits' potential, in one call.
+def _tick(A, b_minus_g, g_hold, J, h, position, R, q, dq, sp, m, given, scale, params, Lam,
+          Jbar, mu, p, gains, posture, posture_kp, state, tau, constraint, limits, n):
+    """One tick: the exact EEDPs (unless ``given``), the law and the joint limits' potential.
 
     The arguments are those of :func:`end_effector_dynamics`, :func:`operational_law` and
     :func:`cosmos.control._avoid.joint_limits`, with ``params`` as in :class:`Workspace`.
-    Returns the EEDPs' status.
+    Returns the EEDPs' status (REGULAR for given ones).
     """
-    status = end_effector_dynamics(A, b_minus_g, g_hold, J, h, m, scale, params[MAX_INERTIA],
-                                   Lam, Jbar, mu, p, n)
+    status = REGULAR
+    if not given:
+        status = end_effector_dynamics(A, b_minus_g, g_hold, J, h, m, scale,
+                                       params[MAX_INERTIA], Lam, Jbar, mu, p, n)
     if status != NOT_POSITIVE:
         law_tick(A, b_minus_g, J, h, position, R, q, dq, sp, m, status == CAPPED, params, Lam,
                  Jbar, mu, p, gains, posture, posture_kp, state, tau, constraint, limits, n)
@@ -398,39 +414,27 @@ def exact_tick(A, b_minus_g, g_hold, J, h, position, R, q, dq, sp, m, scale, par
 
 @numba.njit(cache=True, nogil=True)
 def packed_tick(h_new, joint_jacobians, support, A, b_minus_g, g_hold, position, R, q, dq, sp,
-                m, buffer):
-    """:func:`exact_tick` on a :class:`Workspace`'s buffer, the tool's J and h taken with it.
+                m, given, buffer):
+    """One tick on a :class:`Workspace`'s buffer, the tool's J and h taken with it.
 
     ``J`` (in the buffer) is made from the joint Jacobians, ``h`` copied from ``h_new``; the
-    other arguments are Pinocchio's arrays, the caller's state and set-point, and the buffer,
-    which live as long as the controller, so that the call's arguments are built once.
+    EEDPs are computed exactly for ``m`` task coordinates, or, if ``given``, taken as they are
+    in the buffer (an approximation's, for a pose task). The other arguments are Pinocchio's
+    arrays, the caller's state and set-point, and the buffer, which live as long as the
+    controller, so that the call's arguments are built once. Returns the EEDPs' status.
     """
     n = q.size
-    at = _offsets(n)
-    Lam = buffer[at[0]:at[1]].reshape((6, 6))
-    Jbar = buffer[at[1]:at[2]].reshape((n, 6))
-    mu = buffer[at[2]:at[3]]
-    p = buffer[at[3]:at[4]]
-    state = buffer[at[4]:at[5]]
-    tau = buffer[at[5]:at[6]]
-    posture = buffer[at[6]:at[7]]
-    posture_kp = buffer[at[7]:at[8]]
-    gains = buffer[at[8]:at[9]].reshape((6, 12))
-    scale = buffer[at[9]:at[10]]
-    params = buffer[at[10]:at[11]]
-    constraint = buffer[at[11]:at[12]]
-    limits = buffer[at[12]:at[13]].reshape((2, n))
-    J = buffer[at[13]:at[14]].reshape((6, n))
-    h = buffer[at[14]:at[15]]
+    (Lam, Jbar, mu, p, state, tau, posture, posture_kp, gains, scale, params, constraint,
+     limits, J, h) = _views(buffer, n)
     for i in range(6):
         h[i] = h_new[i]
     point_jacobian(joint_jacobians, position, support, J)
     if n == 6:  # the PUMA: the loops' bounds known when compiled (about 25 % faster)
-        return exact_tick(A, b_minus_g, g_hold, J, h, position, R, q, dq, sp, m, scale, params,
-                          Lam, Jbar, mu, p, gains, posture, posture_kp, state, tau, constraint,
-                          limits, 6)
-    return exact_tick(A, b_minus_g, g_hold, J, h, position, R, q, dq, sp, m, scale, params, Lam,
-                      Jbar, mu, p, gains, posture, posture_kp, state, tau, constraint, limits, n)
+        return _tick(A, b_minus_g, g_hold, J, h, position, R, q, dq, sp, m, given, scale,
+                     params, Lam, Jbar, mu, p, gains, posture, posture_kp, state, tau,
+                     constraint, limits, 6)
+    return _tick(A, b_minus_g, g_hold, J, h, position, R, q, dq, sp, m, given, scale, params,
+                 Lam, Jbar, mu, p, gains, posture, posture_kp, state, tau, constraint, limits, n)
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -438,8 +442,8 @@ def law_tick(A, b_minus_g, J, h, position, R, q, dq, sp, m, capped, params, Lam,
              gains, posture, posture_kp, state, tau, constraint, limits, n):
     """The law and the joint limits' potential for ``m`` task coordinates, the EEDPs given.
 
-    ``Lam``, ``Jbar``, ``mu`` and ``p`` hold EEDPs computed before (:func:`exact_tick`), or
-    from elsewhere (an approximation: :mod:`cosmos.control.approximation`, a pose task).
+    ``Lam``, ``Jbar``, ``mu`` and ``p`` hold EEDPs computed before (:func:`end_effector_dynamics`),
+    or from elsewhere (an approximation: :mod:`cosmos.control.approximation`, a pose task).
     """
     operational_law(A, b_minus_g, J, h, position, R, q, dq, sp, gains, m, posture, posture_kp,
                     params[NULL_KV], capped, Lam, Jbar, mu, p, state, tau, constraint,

@@ -58,7 +58,8 @@ from cosmos.robot import Robot
 
 #: The pairs (a, b), a <= b, of joint rates in the quadratic form of mu.
 PAIRS = [(a, b) for a in range(6) for b in range(a, 6)]
-UPPER = [(i, j) for i in range(6) for j in range(i, 6)]
+#: The entries (i, j), i <= j, of Lambda that are stored (the same pairs).
+UPPER = PAIRS
 N_LAMBDA, N_P, N_MU = len(UPPER), 6, 6 * len(PAIRS)
 N_EEDP = N_LAMBDA + N_P + N_MU  # 153
 GROUPS = {"Lambda": slice(0, N_LAMBDA), "p": slice(N_LAMBDA, N_LAMBDA + N_P),
@@ -132,18 +133,27 @@ def exact_values(robot: Robot, qs: np.ndarray) -> np.ndarray:
     return out
 
 
-def wrist_coordinates(robot: Robot, qs: np.ndarray) -> np.ndarray:
-    """``(r0, z0)`` (N, 2) [m] of the wrist centre seen from the shoulder (R1's origin).
+#: The frames at the shoulder (R1's origin) and at the wrist centre.
+SHOULDER_FRAME, WRIST_FRAME = "link1", "link4"
 
-    r0 is its distance, z0 its vertical component.
+
+def shoulder_to_wrist(d: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """``(r0, z0)`` [m] into ``out`` (2,), for ``d`` (3,) from the shoulder to the wrist centre.
+
+    r0 is its length, z0 its vertical component.
     """
+    out[0], out[1] = math.sqrt(d @ d), d[2]
+    return out
+
+
+def wrist_coordinates(robot: Robot, qs: np.ndarray) -> np.ndarray:
+    """``(r0, z0)`` (N, 2) [m] of the wrist centre seen from the shoulder (R1's origin)."""
     model, data = robot.model, robot.model.createData()
-    shoulder, wrist = model.getFrameId("link1"), model.getFrameId("link4")
+    shoulder, wrist = model.getFrameId(SHOULDER_FRAME), model.getFrameId(WRIST_FRAME)
     out = np.empty((len(qs), 2))
     for k, q in enumerate(qs):
         pin.framesForwardKinematics(model, data, q)
-        d = data.oMf[wrist].translation - data.oMf[shoulder].translation
-        out[k] = (np.linalg.norm(d), d[2])
+        shoulder_to_wrist(data.oMf[wrist].translation - data.oMf[shoulder].translation, out[k])
     return out
 
 
@@ -247,11 +257,6 @@ class TableEEDP(Approximation):
         qs[:, 1:5] = grid
         table = exact_values(robot, qs).reshape(*(len(a) for a in axes), N_EEDP)
         return cls(axes, table, domain)
-
-    @property
-    def levels(self) -> int:
-        """Values per coordinate."""
-        return len(self.axes[0])
 
     @property
     def stored(self) -> int:
@@ -505,9 +510,9 @@ def assemble(values, q, dq, Lam, mu, p):
             L0[i, j] = values[n]
             L0[j, i] = values[n]
             n += 1
-    p0 = values[21:27]
+    p0 = values[N_LAMBDA:N_LAMBDA + N_P]
     mu0 = np.zeros(6)
-    n = 27
+    n = N_LAMBDA + N_P
     for a in range(6):
         for b in range(a, 6):
             w = dq[a] * dq[b]
@@ -532,7 +537,13 @@ def assemble(values, q, dq, Lam, mu, p):
     for i in range(6):
         for j in range(6):
             L0[i, j] *= SCALE[i] * SCALE[j]
-    RL = R @ L0
+    RL = np.empty((6, 6))  # R L0, then Lambda = R L0 R^T
+    for i in range(6):
+        for j in range(6):
+            acc = 0.0
+            for k in range(6):
+                acc += R[i, k] * L0[k, j]
+            RL[i, j] = acc
     for i in range(6):
         for j in range(6):
             acc = 0.0

@@ -39,7 +39,6 @@ goal's attraction) is bounded, so that near an obstacle the repulsion wins.
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
@@ -125,12 +124,13 @@ class OperationalSpaceController:
         self._capsule_setup()
         self.source: Any = None  # an EEDP approximation, or None for the exact EEDPs
         self.fallbacks = 0  # ticks where the approximation did not apply
-        self._wrist_frame = self.eedp.model.getFrameId("link4")
         model = self.eedp.model
-        data = model.createData()  # the shoulder (frame R1's origin) does not move
+        self._wrist_frame = model.getFrameId(approximation.WRIST_FRAME)
+        data = model.createData()  # the shoulder does not move
         pin.framesForwardKinematics(model, data, self.robot.posture("home"))
-        self._shoulder = data.oMf[model.getFrameId("link1")].translation.copy()
+        self._shoulder = data.oMf[model.getFrameId(approximation.SHOULDER_FRAME)].translation.copy()
         self._r0z0 = np.zeros(2)
+        self._at_flange = not self.robot.tool_offset.any()  # (the approximations' point)
         self._args: tuple[Any, ...] | None = None  # the arguments of the exact tick's kernel
 
     def _capsule_setup(self) -> None:
@@ -171,19 +171,14 @@ class OperationalSpaceController:
     def _approximated(self, q: np.ndarray, dq: np.ndarray, setpoint: SetPoint) -> bool:
         """One tick on the approximated EEDPs, if they apply; False if they do not."""
         source, eedp, ws = self.source, self.eedp, self._ws
-        if self.robot.tool_offset.any() or not source.inside(q):
+        if not self._at_flange or not source.inside(q):
             self.fallbacks += 1
             return False
-        eedp.kinematics(q, dq)
+        eedp.rigid_body(q, dq)
         wrist = pin.updateFramePlacement(eedp.model, eedp.data, self._wrist_frame).translation
-        d = wrist - self._shoulder
-        self._r0z0[0], self._r0z0[1] = math.sqrt(d @ d), d[2]
+        approximation.shoulder_to_wrist(wrist - self._shoulder, self._r0z0)
         approximation.assemble(source.values(q, self._r0z0), q, dq, ws.Lambda, ws.mu, ws.p)
-        _law.law_tick(eedp.A, eedp.b_minus_g, eedp.J, eedp.h, eedp.position, eedp.rotation, q,
-                      dq, setpoint.cartesian, 6, False, ws.params, ws.Lambda, ws.Jbar, ws.mu, ws.p,
-                      ws.gains, ws.posture, ws.posture_kp, ws.state, ws.tau, ws.constraint,
-                      ws.limits, q.size)
-        eedp.settle(_law.REGULAR, 6, q)
+        self._tick(q, dq, setpoint, 6, True)
         return True
 
     def set_compliance(self, constraint: npt.ArrayLike | None) -> None:
@@ -199,6 +194,11 @@ class OperationalSpaceController:
         return bool(self._ws.constraint[0])
 
     @property
+    def constraint(self) -> np.ndarray:
+        """The compliance constraint row in effect (kind 0: none); set it with set_compliance."""
+        return self._ws.constraint
+
+    @property
     def posture(self) -> np.ndarray:
         """The posture (n,) [rad] held in the null space of a redundant task."""
         return self._ws.posture
@@ -206,6 +206,7 @@ class OperationalSpaceController:
     def set_tool(self, offset_flange: npt.ArrayLike) -> None:
         """Control the point ``offset_flange`` (3,) [m] of the flange frame from now on."""
         self.robot.set_tool(offset_flange)
+        self._at_flange = not self.robot.tool_offset.any()
 
     def set_posture(self, q_rest: npt.ArrayLike) -> None:
         """Posture ``q_rest`` (n,) [rad] held in the null space of a redundant task."""
@@ -242,20 +243,26 @@ class OperationalSpaceController:
         return self.tau
 
     def _exact(self, q: np.ndarray, dq: np.ndarray, setpoint: SetPoint, m: int) -> None:
-        """The exact EEDPs and the law for ``m`` task coordinates, in one compiled call.
+        """The exact EEDPs and the law for ``m`` task coordinates, in one compiled call."""
+        self.eedp.rigid_body(q, dq)
+        self._tick(q, dq, setpoint, m, False)
+
+    def _tick(self, q: np.ndarray, dq: np.ndarray, setpoint: SetPoint, m: int,
+              given: bool) -> None:
+        """The compiled tick (:func:`_law.packed_tick`) after :meth:`ExactEEDP.rigid_body`.
 
         The call's arguments (every array the controller, Pinocchio's data and the caller
-        keep) are built once, and again only when ``q``, ``dq``, the set-point or ``m`` are
-        other objects than at the last tick.
+        keep) are built once, and again only when ``q``, ``dq``, the set-point, ``m`` or
+        ``given`` differ from the last tick's.
         """
         eedp = self.eedp
-        eedp.rigid_body(q, dq)
         args = self._args
         if (args is None or args[7] is not q or args[8] is not dq
-                or args[9] is not setpoint.cartesian or args[10] != m):
+                or args[9] is not setpoint.cartesian or args[10] != m or args[11] != given):
             args = self._args = (
                 eedp.data.J, eedp.support, eedp.A, eedp.b_minus_g, eedp.gravity_torque,
-                eedp.position, eedp.rotation, q, dq, setpoint.cartesian, m, self._ws.buffer)
+                eedp.position, eedp.rotation, q, dq, setpoint.cartesian, m, given,
+                self._ws.buffer)
         eedp.settle(_law.packed_tick(eedp.classical_acceleration(), *args), m, q)
 
     def _avoid(self, t: float) -> None:

@@ -13,7 +13,7 @@ import math
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, TextIO
+from typing import TextIO
 
 import numpy as np
 
@@ -159,21 +159,11 @@ class Interpreter:
         vias = [np.asarray(P.resolve(v, self), dtype=float) for v in step.via]
         if not step.checked:
             self._check_reach(goal, mode, vias, step)
-        points = [start.position, *vias, goal.position]
-        if vias:
-            spline = ViaPath(points, start.orientation, goal.orientation, 1.0)
-            duration = self._duration(step, spline.length, start, goal, mode)
-            path: Any = spline.timed(duration)
-        else:
-            length = float(np.linalg.norm(goal.position - start.position))
-            duration = self._duration(step, length, start, goal, mode)
-            path = CartesianLine(start.position, start.orientation, goal.position,
-                                 goal.orientation, duration)
+        curved = ViaPath([start.position, *vias, goal.position], start.orientation,
+                         goal.orientation, 1.0) if vias else None
         if mode is TaskMode.POSITION:
             self.controller.set_posture(self.loop.arm.q)  # the wrist holds where it is
-        self._follow(path.samples(self.rate), mode)
-        self.hold = goal
-        self._settle_cartesian(goal, mode, step, duration)
+        self._move_along(start, goal, step, mode, curved)
 
     def _move_on_constraint(self, start: P.Pose, goal: P.Pose, step: P.Move) -> None:
         """A MOVE while complying: along the constraint, to the target's projection on it."""
@@ -182,22 +172,29 @@ class Interpreter:
         goal = P.Pose(geometry.nearest_point(row, goal.position), goal.orientation)
         self._check_reach(goal, TaskMode.POSE, [], step)
         kind = int(row[0])
+        curved = None  # on a line or a plane, the straight line between two of its points
         if kind in (shapes.CIRCLE, shapes.SPHERE_CONSTRAINT):
             normal = row[4:7] if kind == shapes.CIRCLE else None
-            arc = ArcPath(row[1:4], row[7], start.position, goal.position, start.orientation,
-                          goal.orientation, 1.0, normal)
-            duration = self._duration(step, arc.length, start, goal, TaskMode.POSE)
-            path: Any = arc.timed(duration)
-        else:  # a line or a plane: the straight line between two of its points stays on it
+            curved = ArcPath(row[1:4], row[7], start.position, goal.position, start.orientation,
+                             goal.orientation, 1.0, normal)
+        self.controller.set_compliance(None)  # the path is servoed stiffly, then complied on
+        self._move_along(start, goal, step, TaskMode.POSE, curved)
+        self.controller.set_compliance(row)
+
+    def _move_along(self, start: P.Pose, goal: P.Pose, step: P.Move, mode: TaskMode,
+                    curved: ViaPath | ArcPath | None) -> None:
+        """Follow ``curved`` (made for 1 s, timed here) or else the straight line; settle."""
+        if curved is not None:
+            duration = self._duration(step, curved.length, start, goal, mode)
+            path: ViaPath | ArcPath | CartesianLine = curved.timed(duration)
+        else:
             length = float(np.linalg.norm(goal.position - start.position))
-            duration = self._duration(step, length, start, goal, TaskMode.POSE)
+            duration = self._duration(step, length, start, goal, mode)
             path = CartesianLine(start.position, start.orientation, goal.position,
                                  goal.orientation, duration)
-        self.controller.set_compliance(None)  # the path is servoed stiffly, then complied on
-        self._follow(path.samples(self.rate), TaskMode.POSE)
+        self._follow(path.samples(self.rate), mode)
         self.hold = goal
-        self._settle_cartesian(goal, TaskMode.POSE, step, duration)
-        self.controller.set_compliance(row)
+        self._settle_cartesian(goal, mode, step, duration)
 
     def _duration(self, step: P.Move, length: float, start: P.Pose, goal: P.Pose,
                   mode: TaskMode) -> float:

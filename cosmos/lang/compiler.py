@@ -30,7 +30,7 @@ from cosmos.control import orientation as ori
 from cosmos.control import shapes
 from cosmos.errors import CompileError, ProgramErrors, SourceError, SourceLocation
 from cosmos.lang import syntax as S
-from cosmos.lang.parser import parse_all, statement_keywords
+from cosmos.lang.parser import did_you_mean, parse_all, statement_keywords
 from cosmos.lang.syntax import source_lines
 from cosmos.lang.units import DEFAULT_FACTOR, UNITS, WORDS, Kind
 from cosmos.plan import plan as P
@@ -753,9 +753,7 @@ class Compiler:
             if near:
                 raise self._error(f"unknown name '{st.name}' (did you mean '{near[0]}'?)",
                                   st.pos)
-            keyword = difflib.get_close_matches(st.name.upper(), statement_keywords(), n=1,
-                                                cutoff=0.6)
-            hint = f" (did you mean {keyword[0]}?)" if keyword else ""
+            hint = did_you_mean(st.name, statement_keywords())
             raise self._error(f"unknown statement or procedure '{st.name}'{hint}", st.pos)
         binding = self._lookup(st.name, st.pos)
         if binding.kind != "procedure":

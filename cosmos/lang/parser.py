@@ -755,7 +755,7 @@ class _Parser:
         message = f"unknown statement '{word}'"
         if token.type == "EQUAL":
             return message + ": a definition starts with POINT, FRAME or LET"
-        return message + _did_you_mean(word, self.statement_keywords)
+        return message + did_you_mean(word, self.statement_keywords)
 
     def _token_message(self, token: Token, expected: set[str], words: list[_Word]) -> str:
         """What is wrong with a token, given what could stand there and the words before it."""
@@ -774,7 +774,7 @@ class _Parser:
         if at_line_end and "RPAR" in expected:
             return f"missing ')' after {after}"
         keywords = [self.words[name] for name in expected if name in self.keyword_types]
-        hint = _did_you_mean(value, keywords) if _NAME.fullmatch(value) else ""
+        hint = did_you_mean(value, keywords) if _NAME.fullmatch(value) else ""
         if token.type == "NAME" and not hint:
             if "UNIT" in expected and _may_take_unit(words[-1].text):
                 return f"unit '{value}' is not a unit COSMOS knows ({', '.join(UNITS)})"
@@ -835,7 +835,7 @@ def _found(token: Token) -> str:
     return f"'{text if len(text) <= 40 else text[:37] + '...'}'"
 
 
-def _did_you_mean(word: str, candidates: list[str]) -> str:
+def did_you_mean(word: str, candidates: list[str]) -> str:
     """`` (did you mean X?)`` for the candidate nearest to a misspelt word, or ""."""
     guess = difflib.get_close_matches(word.upper(), candidates, n=1)
     return f" (did you mean {guess[0]}?)" if guess else ""

@@ -438,12 +438,7 @@ class _Item:
 
     def shift(self, row: np.ndarray) -> None:
         """Follow its obstacle row's new origin (the same shape, moved)."""
-        if row[S.KIND] == S.PLANE:
-            self.move(_obstacle_matrix(row))
-        else:
-            matrix = self.matrix.copy()
-            matrix[:3, 3] = row[S.ORIGIN]
-            self.move(matrix)
+        self.move(_obstacle_matrix(row))
 
     def record(self) -> bytes:
         """Its pose as a ``set_transform`` record of a batch."""
@@ -965,7 +960,6 @@ class View:
     Attributes:
         url: the page's address (None when not serving).
         record: the recording's path (None when not recording).
-        frames: frames made so far.
 
     Raises:
         ViewError: the server cannot start, or the recording cannot be written.
@@ -1010,7 +1004,6 @@ class View:
         self._constraint: _Item | None = None
         self._model: Any = None
         self._loop: ServoLoop | None = None
-        self.frames = 0
         self._ticks = 0
         self._next_live = self._next_record = 0
         self._live_every = self._record_every = 1
@@ -1027,7 +1020,7 @@ class View:
                     self.record.unlink(missing_ok=True)
                 raise
             self.url = self._server.url
-            home = robot.spec.postures.get("home", np.zeros(robot.nv))
+            home = robot.posture("home")
             self._place_arm(robot.model, home, np.zeros(3))
             self._live = _Live(self, self._server)
             self._live.update(0.0)  # the scene at once: a page opened before the run shows it
@@ -1101,7 +1094,6 @@ class View:
         """Compute the frame: every part's pose, what is shown, the obstacles, the constraint."""
         self._loop = loop
         self._last_frame_tick = self._ticks
-        self.frames += 1
         controller = loop.controller
         # the controller's copy of the model: it follows TOOL statements
         self._place_arm(controller.robot.model, loop.arm.q, controller.target)
@@ -1118,7 +1110,7 @@ class View:
         rows = obstacles.rows[:obstacles.count]
         if obstacles.names != self._names or not same(rows, self._rows):
             self._sync_obstacles(obstacles.names, rows)
-        constraint = controller._ws.constraint  # the compliance in effect (kind 0: none)
+        constraint = controller.constraint  # the compliance in effect (kind 0: none)
         if constraint[0] != self._constraint_row[0] or (constraint[0] and not np.array_equal(
                 constraint, self._constraint_row)):
             self._sync_constraint(constraint)
@@ -1151,26 +1143,18 @@ class View:
                 self._rows[:] = rows
                 self._version += 1
                 return
-            changed = rows != self._rows
-            for i in np.flatnonzero(changed.any(axis=1)):
-                if (changed[i] & ~_WHERE).any():
-                    self._obstacles[names[i]] = _obstacle(self._new_path("obstacles", names[i]),
-                                                          rows[i])
-                else:
-                    self._obstacles[names[i]].shift(rows[i])
-        else:
-            kept: dict[str, _Item] = {}
-            for name, row in zip(names, rows, strict=True):
-                at = self._names.index(name) if name in self._names else -1
-                if at >= 0 and not ((row != self._rows[at]) & ~_WHERE).any():
-                    kept[name] = self._obstacles[name]
-                    if (row != self._rows[at]).any():
-                        kept[name].shift(row)
-                else:
-                    kept[name] = _obstacle(self._new_path("obstacles", name), row)
-            self._obstacles = kept
-            self._names = list(names)
-            self._which = np.zeros(len(names), dtype=np.int64)
+        kept: dict[str, _Item] = {}  # each obstacle kept (and shifted), or made anew
+        for name, row in zip(names, rows, strict=True):
+            at = self._names.index(name) if name in self._names else -1
+            if at >= 0 and not ((row != self._rows[at]) & ~_WHERE).any():
+                kept[name] = self._obstacles[name]
+                if (row != self._rows[at]).any():
+                    kept[name].shift(row)
+            else:
+                kept[name] = _obstacle(self._new_path("obstacles", name), row)
+        self._obstacles = kept
+        self._names = list(names)
+        self._which = np.zeros(len(names), dtype=np.int64)
         self._rows = rows.copy()
         self._changed()
 

@@ -43,6 +43,17 @@ def quintic(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return s, ds, dds
 
 
+def instants(duration: float, rate: float) -> np.ndarray:
+    """The servo ticks' times [s] at ``rate`` [Hz] from 0 to ``duration`` [s] inclusive."""
+    return np.arange(int(round(duration * rate)) + 1) / rate
+
+
+def profile(t: np.ndarray, duration: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The quintic profile of a move of ``duration`` [s] at times ``t`` [s]: s, ds/dt, d2s/dt2."""
+    s, ds, dds = quintic(t / duration)
+    return s, ds / duration, dds / duration**2
+
+
 class CartesianLine:
     """A straight-line move of the tool point with the orientation on the shortest arc.
 
@@ -64,15 +75,12 @@ class CartesianLine:
 
     def samples(self, rate: float) -> np.ndarray:
         """Set-point rows (N, 19) at ``rate`` [Hz] from t = 0 to t = duration inclusive."""
-        n = int(round(self.duration * rate)) + 1
-        return self.at(np.arange(n) / rate)
+        return self.at(instants(self.duration, rate))
 
     def at(self, t: npt.ArrayLike) -> np.ndarray:
         """Set-point rows (len(t), 19) at the times ``t`` [s] (clamped to the move)."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
-        T = self.duration
-        s, ds, dds = quintic(t / T)
-        ds, dds = ds / T, dds / T**2
+        s, ds, dds = profile(t, self.duration)
         rows = np.zeros((t.size, CARTESIAN_SIZE))
         delta = self.p1 - self.p0
         rows[:, sp.POSITION] = self.p0 + s[:, None] * delta
@@ -114,15 +122,12 @@ class JointMove:
 
     def samples(self, rate: float) -> np.ndarray:
         """Joint set-points (N, 3, n): angle, rate, acceleration, from t = 0 to duration."""
-        n = int(round(self.duration * rate)) + 1
-        t = np.arange(n) / rate
-        T = self.duration
-        s, ds, dds = quintic(t / T)
+        s, ds, dds = profile(instants(self.duration, rate), self.duration)
         delta = self.q1 - self.q0
-        out = np.empty((n, 3, self.q0.size))
+        out = np.empty((s.size, 3, self.q0.size))
         out[:, 0] = self.q0 + s[:, None] * delta
-        out[:, 1] = (ds / T)[:, None] * delta
-        out[:, 2] = (dds / T**2)[:, None] * delta
+        out[:, 1] = ds[:, None] * delta
+        out[:, 2] = dds[:, None] * delta
         return out
 
 
@@ -148,11 +153,8 @@ class _ProfiledPath:
 
         The derivatives are in time: [1/s] and [1/s^2].
         """
-        n = int(round(self.duration * rate)) + 1
-        t = np.arange(n) / rate
-        T = self.duration
-        s, ds, dds = quintic(t / T)
-        return self.orientation.at(t), s, ds / T, dds / T**2
+        t = instants(self.duration, rate)
+        return (self.orientation.at(t), *profile(t, self.duration))
 
 
 class ViaPath(_ProfiledPath):

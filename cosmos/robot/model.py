@@ -108,7 +108,7 @@ class Robot:
         frame = self.model.frames[self.tool_frame]
         frame.placement = flange * pin.SE3(np.eye(3), offset)
         self.model.frames[self.tool_frame] = frame
-        self._tool_offset = np.array(frame.placement.translation)
+        self._tool_offset = offset
 
     def tool_placement(self, q: np.ndarray, data: pin.Data | None = None) -> pin.SE3:
         """The tool point's placement in the base frame at joint angles ``q`` (n,) [rad].
