@@ -1,4 +1,4 @@
-r"""The Jacobian of a point of a link, from Pinocchio's joint Jacobians (compiled, numba).
+r"""A point of a link: its Jacobian and its :math:`\dot J \dot q`, from the joint Jacobians.
 
 Pinocchio's world-frame joint Jacobians (``data.J``, filled by ``computeAllTerms`` or
 ``computeJointJacobians``) give, in column k, joint k's twist :math:`(v_O, \omega)` at the world
@@ -6,6 +6,17 @@ origin. A point p carried by the link of joint ``support`` then moves at
 :math:`v_p = v_O + \omega \times p`, i.e. :math:`J_p = J_v - [p]_\times J_\omega` over the
 joints up to ``support`` (a serial chain), in base-frame axes (Pinocchio's
 ``LOCAL_WORLD_ALIGNED``); the joints after it do not move it.
+
+Differentiating :math:`v_p = J_v \dot q + (J_\omega \dot q) \times p` at :math:`\ddot q = 0`,
+with Pinocchio's time derivatives of the joint Jacobians (``data.dJ``, filled by
+``computeAllTerms``), gives the point's classical acceleration at zero joint acceleration,
+eq. (22)'s :math:`h = \dot J \dot q`:
+
+.. math:: h_v = \dot J_v \dot q + (\dot J_\omega \dot q) \times p + \omega \times v_p,
+          \qquad h_\omega = \dot J_\omega \dot q
+
+(what ``getFrameClassicalAcceleration`` returns in ``LOCAL_WORLD_ALIGNED``, without a call
+and a new array per tick).
 """
 
 from __future__ import annotations
@@ -28,3 +39,30 @@ def point_jacobian(joint_jacobians, point, support, out):
         else:
             for i in range(out.shape[0]):
                 out[i, k] = 0.0
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def point_acceleration(joint_jacobians, joint_jacobians_dot, dq, point, support, out):
+    r"""The point's :math:`\dot J \dot q` (6,) into ``out``: linear, then angular."""
+    vx = vy = vz = wx = wy = wz = 0.0  # J dq over the joints up to support: (v_O, omega)
+    ax = ay = az = bx = by = bz = 0.0  # dJ dq: (linear, angular)
+    for k in range(support + 1):
+        r = dq[k]
+        vx += joint_jacobians[0, k] * r
+        vy += joint_jacobians[1, k] * r
+        vz += joint_jacobians[2, k] * r
+        wx += joint_jacobians[3, k] * r
+        wy += joint_jacobians[4, k] * r
+        wz += joint_jacobians[5, k] * r
+        ax += joint_jacobians_dot[0, k] * r
+        ay += joint_jacobians_dot[1, k] * r
+        az += joint_jacobians_dot[2, k] * r
+        bx += joint_jacobians_dot[3, k] * r
+        by += joint_jacobians_dot[4, k] * r
+        bz += joint_jacobians_dot[5, k] * r
+    px, py, pz = point[0], point[1], point[2]
+    vx, vy, vz = vx + wy * pz - wz * py, vy + wz * px - wx * pz, vz + wx * py - wy * px  # v_p
+    out[0] = ax + by * pz - bz * py + wy * vz - wz * vy
+    out[1] = ay + bz * px - bx * pz + wz * vx - wx * vz
+    out[2] = az + bx * py - by * px + wx * vy - wy * vx
+    out[3], out[4], out[5] = bx, by, bz

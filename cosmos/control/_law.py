@@ -19,7 +19,7 @@ import numba
 import numpy as np
 
 from cosmos.control import _avoid, geometry
-from cosmos.control._kinematics import point_jacobian
+from cosmos.control._kinematics import point_acceleration, point_jacobian
 from cosmos.control._linalg import capped_inverse, cholesky, cholesky_solve
 
 #: Status codes returned by :func:`end_effector_dynamics`.
@@ -413,24 +413,28 @@ def _tick(A, b_minus_g, g_hold, J, h, position, R, q, dq, sp, m, given, scale, p
 
 
 @numba.njit(cache=True, nogil=True)
-def packed_tick(h_new, joint_jacobians, support, A, b_minus_g, g_hold, position, R, q, dq, sp,
-                m, given, buffer):
-    """One tick on a :class:`Workspace`'s buffer, the tool's J and h taken with it.
+def packed_tick(joint_jacobians, joint_jacobians_dot, support, A, b_minus_g, g_hold, position, R,
+                q, dq, sp, m, given, buffer):
+    """One tick on a :class:`Workspace`'s buffer, the tool's J and h made with it.
 
-    ``J`` (in the buffer) is made from the joint Jacobians, ``h`` copied from ``h_new``; the
-    EEDPs are computed exactly for ``m`` task coordinates, or, if ``given``, taken as they are
-    in the buffer (an approximation's, for a pose task). The other arguments are Pinocchio's
-    arrays, the caller's state and set-point, and the buffer, which live as long as the
-    controller, so that the call's arguments are built once. Returns the EEDPs' status.
+    ``J`` and ``h`` (in the buffer) are made from Pinocchio's joint Jacobians and their time
+    derivatives (:mod:`cosmos.control._kinematics`); the EEDPs are computed exactly for ``m``
+    task coordinates, or, if ``given``, taken as they are in the buffer (an approximation's,
+    for a pose task). The other arguments are Pinocchio's arrays, the caller's state and
+    set-point, and the buffer, which live as long as the controller, so that the call's
+    arguments are built once. Returns the EEDPs' status.
     """
     n = q.size
     (Lam, Jbar, mu, p, state, tau, posture, posture_kp, gains, scale, params, constraint,
      limits, J, h) = _views(buffer, n)
-    for i in range(6):
-        h[i] = h_new[i]
     point_jacobian(joint_jacobians, position, support, J)
+    point_acceleration(joint_jacobians, joint_jacobians_dot, dq, position, support, h)
     if n == 6:  # the PUMA: the loops' bounds known when compiled (about 25 % faster)
-        return _tick(A, b_minus_g, g_hold, J, h, position, R, q, dq, sp, m, given, scale,
+        if m == 6:
+            return _tick(A, b_minus_g, g_hold, J, h, position, R, q, dq, sp, 6, given, scale,
+                         params, Lam, Jbar, mu, p, gains, posture, posture_kp, state, tau,
+                         constraint, limits, 6)
+        return _tick(A, b_minus_g, g_hold, J, h, position, R, q, dq, sp, 3, given, scale,
                      params, Lam, Jbar, mu, p, gains, posture, posture_kp, state, tau,
                      constraint, limits, 6)
     return _tick(A, b_minus_g, g_hold, J, h, position, R, q, dq, sp, m, given, scale, params,

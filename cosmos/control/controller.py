@@ -131,7 +131,8 @@ class OperationalSpaceController:
         self._shoulder = data.oMf[model.getFrameId(approximation.SHOULDER_FRAME)].translation.copy()
         self._r0z0 = np.zeros(2)
         self._at_flange = not self.robot.tool_offset.any()  # (the approximations' point)
-        self._args: tuple[Any, ...] | None = None  # the arguments of the exact tick's kernel
+        self._args: tuple[Any, ...] | None = None  # the arguments of the tick's kernel
+        self._attracting = False  # whether the goal's pull is bounded (obstacles about)
 
     def _capsule_setup(self) -> None:
         """The links' capsules as the obstacle kernel reads them: frame indices and radii."""
@@ -225,45 +226,46 @@ class OperationalSpaceController:
         are trusted (the servo loop's own arrays); validate them at the edge with
         :meth:`Robot.check_configuration` if they come from elsewhere.
         """
-        eedp, ws = self.eedp, self._ws
-        avoiding = self.obstacles.count > 0
-        ws.params[_law.A_MAX] = self.attraction if avoiding else 0.0
+        avoiding = bool(self.obstacles.names)
+        if avoiding or self._attracting:  # the goal's pull bounded while obstacles are about
+            self._ws.params[_law.A_MAX] = self.attraction if avoiding else 0.0
+            self._attracting = avoiding
         if mode is TaskMode.JOINT:
+            eedp = self.eedp
             eedp.rigid_body(q, dq)  # (the law needs A and b - g only)
             _law.joint_law(eedp.A, eedp.b_minus_g, q, dq, setpoint.joints,
                            self.gains.joint_kp, self.gains.joint_kv, self.tau)
             self.target[:] = setpoint.position
-        elif not (mode is TaskMode.POSE and self.source is not None
-                  and self._approximated(q, dq, setpoint)):
-            self._exact(q, dq, setpoint, 6 if mode is TaskMode.POSE else 3)
+        elif (mode is TaskMode.POSITION or self.source is None
+              or not self._approximated(q, dq, setpoint)):
+            self._tick(q, dq, setpoint, 6 if mode is TaskMode.POSE else 3, False)
         if avoiding:
             self._avoid(t)
         else:
             self.clearance = _NAN
         return self.tau
 
-    def _exact(self, q: np.ndarray, dq: np.ndarray, setpoint: SetPoint, m: int) -> None:
-        """The exact EEDPs and the law for ``m`` task coordinates, in one compiled call."""
-        self.eedp.rigid_body(q, dq)
-        self._tick(q, dq, setpoint, m, False)
-
     def _tick(self, q: np.ndarray, dq: np.ndarray, setpoint: SetPoint, m: int,
               given: bool) -> None:
-        """The compiled tick (:func:`_law.packed_tick`) after :meth:`ExactEEDP.rigid_body`.
+        """The tick's compiled call (:func:`_law.packed_tick`) for ``m`` task coordinates.
 
-        The call's arguments (every array the controller, Pinocchio's data and the caller
-        keep) are built once, and again only when ``q``, ``dq``, the set-point, ``m`` or
-        ``given`` differ from the last tick's.
+        The rigid-body terms come first (:meth:`ExactEEDP.rigid_body`), unless ``given``: then
+        the caller has computed them and set the EEDPs (an approximation's). The call's
+        arguments (every array the controller, Pinocchio's data and the caller keep) are built
+        once, and again only when ``q``, ``dq``, the set-point, ``m`` or ``given`` differ from
+        the last tick's.
         """
         eedp = self.eedp
+        if not given:
+            eedp.rigid_body(q, dq)
         args = self._args
-        if (args is None or args[7] is not q or args[8] is not dq
-                or args[9] is not setpoint.cartesian or args[10] != m or args[11] != given):
+        if (args is None or args[8] is not q or args[9] is not dq
+                or args[10] is not setpoint.cartesian or args[11] != m or args[12] != given):
             args = self._args = (
-                eedp.data.J, eedp.support, eedp.A, eedp.b_minus_g, eedp.gravity_torque,
-                eedp.position, eedp.rotation, q, dq, setpoint.cartesian, m, given,
-                self._ws.buffer)
-        eedp.settle(_law.packed_tick(eedp.classical_acceleration(), *args), m, q)
+                eedp.data.J, eedp.data.dJ, eedp.support, eedp.A, eedp.b_minus_g,
+                eedp.gravity_torque, eedp.position, eedp.rotation, q, dq, setpoint.cartesian,
+                m, given, self._ws.buffer)
+        eedp.settle(_law.packed_tick(*args), m, q)
 
     def _avoid(self, t: float) -> None:
         """Add the obstacles' repulsion of every link (section 14)."""
