@@ -315,64 +315,54 @@ def joint_law(A, b_minus_g, q, dq, joints, kp, kv, tau):
 
 
 # -- one call per tick ---------------------------------------------------------------------
-# Calling a compiled kernel costs about 0.1-0.2 us per argument here, as much as the
+# Calling a compiled kernel costs about 0.05-0.1 us per argument here, as much as the
 # arithmetic of a tick; so a tick is one call, on one buffer that holds the controller's
 # arrays, whose views the kernel takes (with the joint count known when compiled, for the
-# PUMA, the loops over those views are as fast as over separate arrays).
+# PUMA, the loops over those views are as fast as over separate arrays). The buffer is a
+# sheet: each vector one of its rows, each matrix a block of rows, so that every view is a
+# slice (a reshape in a kernel costs a library call, 0.05 us each).
 
 #: Indices into the workspace's ``params``.
 MAX_INERTIA, NULL_KV, FREE_KV, A_MAX, LIMIT_ETA, LIMIT_RANGE = range(6)
 
+_STATE = 33  # the length of the law's state row, the sheet's longest vector
+
 
 @numba.njit(cache=True, nogil=True)
-def _size(n):
-    """The length of a :class:`Workspace`'s buffer for ``n`` joints."""
-    return 36 + 6 * n + 6 + 6 + 33 + 3 * n + 72 + 6 + 6 + geometry.CONSTRAINT_ROW + 8 * n + 6
+def _shape(n):
+    """The shape (rows, width) of a :class:`Workspace`'s sheet for ``n`` joints."""
+    return 30 + n, max(_STATE, 12, geometry.CONSTRAINT_ROW, n)
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _views(buffer, n):
-    """The arrays of a :class:`Workspace` of ``n`` joints, as views of its ``buffer``.
+def _views(sheet, n):
+    """The arrays of a :class:`Workspace` of ``n`` joints, as views of its ``sheet``.
 
     In order: Lambda (6, 6), Jbar (n, 6), mu (6,), p (6,), state (33,), tau (n,), posture (n,),
     posture_kp (n,), gains (6, 12), scale (6,), params (6,), constraint, limits (2, n),
     J (6, n), h (6,).
     """
-    at = 0
-    Lam = buffer[at:at + 36].reshape((6, 6))
-    at += 36
-    Jbar = buffer[at:at + 6 * n].reshape((n, 6))
-    at += 6 * n
-    mu = buffer[at:at + 6]
-    p = buffer[at + 6:at + 12]
-    state = buffer[at + 12:at + 45]
-    at += 45
-    tau = buffer[at:at + n]
-    posture = buffer[at + n:at + 2 * n]
-    posture_kp = buffer[at + 2 * n:at + 3 * n]
-    at += 3 * n
-    gains = buffer[at:at + 72].reshape((6, 12))
-    scale = buffer[at + 72:at + 78]
-    params = buffer[at + 78:at + 84]
-    at += 84
-    constraint = buffer[at:at + geometry.CONSTRAINT_ROW]
-    at += geometry.CONSTRAINT_ROW
-    limits = buffer[at:at + 2 * n].reshape((2, n))
-    J = buffer[at + 2 * n:at + 8 * n].reshape((6, n))
-    h = buffer[at + 8 * n:at + 8 * n + 6]
-    return (Lam, Jbar, mu, p, state, tau, posture, posture_kp, gains, scale, params, constraint,
-            limits, J, h)
+    Lam = sheet[0:6, 0:6]
+    Jbar = sheet[6:6 + n, 0:6]
+    gains = sheet[6 + n:12 + n, 0:12]
+    limits = sheet[12 + n:14 + n, 0:n]
+    J = sheet[14 + n:20 + n, 0:n]
+    at = 20 + n  # one row each from here
+    return (Lam, Jbar, sheet[at, 0:6], sheet[at + 1, 0:6], sheet[at + 2, 0:_STATE],
+            sheet[at + 3, 0:n], sheet[at + 4, 0:n], sheet[at + 5, 0:n], gains,
+            sheet[at + 6, 0:6], sheet[at + 7, 0:6], sheet[at + 8, 0:geometry.CONSTRAINT_ROW],
+            limits, J, sheet[at + 9, 0:6])
 
 
 class Workspace:
     r"""The arrays a tick reads and writes, allocated once, as views of one buffer.
 
     The compiled tick takes the buffer (:func:`packed_tick`), one argument where the arrays
-    would be fifteen: a kernel call costs about 0.1-0.2 us per argument, as much as the
+    would be fifteen: a kernel call costs about 0.05-0.1 us per argument, as much as the
     arithmetic of a tick.
 
     Attributes:
-        buffer: the one buffer all the arrays below are views of.
+        buffer: the one buffer (a 2-d sheet) all the arrays below are views of.
         Lambda, Jbar, mu, p: the EEDPs, (6, 6), (n, 6), (6,), (6,).
         state: ``[e(6), de(6), F_m(6), F(6), x_dot(6), x_d(3)]``.
         tau: the commanded torques (n,).
@@ -386,7 +376,7 @@ class Workspace:
     """
 
     def __init__(self, n: int) -> None:
-        self.buffer = np.zeros(_size(n))
+        self.buffer = np.zeros(_shape(n))
         (self.Lambda, self.Jbar, self.mu, self.p, self.state, self.tau, self.posture,
          self.posture_kp, self.gains, self.scale, self.params, self.constraint, self.limits,
          self.J, self.h) = _views(self.buffer, n)

@@ -46,6 +46,7 @@ import numpy.typing as npt
 import pinocchio as pin
 
 from cosmos import _checks
+from cosmos._compiled import specialised
 from cosmos.control import _avoid, _law, approximation
 from cosmos.control import geometry as G
 from cosmos.control.eedp import ExactEEDP
@@ -132,6 +133,7 @@ class OperationalSpaceController:
         self._r0z0 = np.zeros(2)
         self._at_flange = not self.robot.tool_offset.any()  # (the approximations' point)
         self._args: tuple[Any, ...] | None = None  # the arguments of the tick's kernel
+        self._kernel: Any = None  # its compiled function for their types
         self._attracting = False  # whether the goal's pull is bounded (obstacles about)
 
     def _capsule_setup(self) -> None:
@@ -253,7 +255,8 @@ class OperationalSpaceController:
         the caller has computed them and set the EEDPs (an approximation's). The call's
         arguments (every array the controller, Pinocchio's data and the caller keep) are built
         once, and again only when ``q``, ``dq``, the set-point, ``m`` or ``given`` differ from
-        the last tick's.
+        the last tick's; with them, the kernel's compiled function for their types
+        (:func:`cosmos._compiled.specialised`).
         """
         eedp = self.eedp
         if not given:
@@ -265,7 +268,8 @@ class OperationalSpaceController:
                 eedp.data.J, eedp.data.dJ, eedp.support, eedp.A, eedp.b_minus_g,
                 eedp.gravity_torque, eedp.position, eedp.rotation, q, dq, setpoint.cartesian,
                 m, given, self._ws.buffer)
-        eedp.settle(_law.packed_tick(*args), m, q)
+            self._kernel = specialised(_law.packed_tick, *args)
+        eedp.settle(self._kernel(*args), m, q)
 
     def _avoid(self, t: float) -> None:
         """Add the obstacles' repulsion of every link (section 14)."""

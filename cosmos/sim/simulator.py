@@ -21,6 +21,7 @@ import numpy.typing as npt
 import pinocchio as pin
 
 from cosmos import _checks
+from cosmos._compiled import specialised
 from cosmos.errors import ArgumentError, SimulationError
 from cosmos.robot import Robot
 from cosmos.sim import _integrate
@@ -76,7 +77,9 @@ class Simulator:
         # Numba loads a compiled kernel from its cache at its first call, milliseconds each:
         # done here, on scratch copies, rather than during the first servo period.
         _integrate.saturate(self.tau, self._limit, self._tau_total)
-        _integrate.integrate(self._state.copy(), np.zeros(n), self.dt, self.max_rate)
+        ddq = pin.aba(self.model, self.data, self.q, self.dq, self.tau, _WORLD)
+        self._integrate = specialised(_integrate.integrate, self._state, ddq, self.dt,
+                                      self.max_rate)  # (always given these types)
         if self.friction:
             _integrate.friction(self.dq, self._viscous, self._coulomb, self.friction_velocity,
                                 self.tau, self._tau_total.copy())
@@ -127,7 +130,7 @@ class Simulator:
             self._step_with_forces()
         else:  # (the servo loop's usual case, kept to the two calls per integration step)
             model, data, q, dq, state = self.model, self.data, self.q, self.dq, self._state
-            dt, max_rate, integrate, aba = self.dt, self.max_rate, _integrate.integrate, pin.aba
+            dt, max_rate, integrate, aba = self.dt, self.max_rate, self._integrate, pin.aba
             for _ in range(self.substeps):
                 if not integrate(state, aba(model, data, q, dq, applied, _WORLD), dt, max_rate):
                     self._blown_up(applied)
@@ -145,8 +148,8 @@ class Simulator:
             if self.friction:
                 _integrate.friction(dq, self._viscous, self._coulomb, self.friction_velocity,
                                     applied, applied)
-            if not _integrate.integrate(state, pin.aba(model, data, q, dq, applied, _WORLD),
-                                        self.dt, self.max_rate):
+            if not self._integrate(state, pin.aba(model, data, q, dq, applied, _WORLD), self.dt,
+                                   self.max_rate):
                 self._blown_up(applied)
 
     def _blown_up(self, applied: np.ndarray) -> None:
