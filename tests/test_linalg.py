@@ -28,3 +28,19 @@ def test_the_3x3_capped_inverse_is_the_eigenvalue_capped_inverse(smallest):
         assert capped_inverse(S, 3, cap, out) == capped
         assert np.allclose(out3, expected, rtol=1e-9, atol=1e-9 * cap)
         assert np.allclose(out3, out, rtol=1e-9, atol=1e-9 * cap)
+
+
+@pytest.mark.parametrize("values", [(1.0, 1e-4, 0.0), (1e-3, 1e-3, 1e-3), (0.3, 4e-3, 4e-3 + 1e-12),
+                                    (0.3, 0.3, 0.0), (0.3, 5e-3, 0.0)],
+                         ids=["two-capped", "all-equal", "close-pair", "double-top", "at-the-cap"])
+def test_the_3x3_capped_inverse_holds_with_several_or_close_capped_eigenvalues(values):
+    """The one-direction shortcut must not be taken where it would be wrong."""
+    rng = np.random.default_rng(5)
+    cap = 200.0
+    for _ in range(50):
+        R = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+        S = R @ np.diag(values) @ R.T
+        expected, capped = capped_reference(S, cap)
+        out3 = np.empty((3, 3))
+        assert capped_inverse3(S, cap, out3, np.empty((3, 3)), np.empty((3, 3))) == capped
+        assert np.allclose(out3, expected, rtol=1e-8, atol=1e-8 * cap)

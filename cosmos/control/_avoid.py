@@ -35,7 +35,7 @@ import numpy as np
 
 from cosmos.control import geometry
 from cosmos.control._kinematics import point_jacobian
-from cosmos.control._linalg import capped_inverse3, cholesky, cholesky_solve
+from cosmos.control._linalg import capped_inverse3, cholesky, lower_solve
 
 #: Nearest the potential is evaluated to a surface [m]: below it the force stops growing.
 RHO_MIN = 1e-3
@@ -290,18 +290,19 @@ def _obstacles(t, rows, count, frames, capsules, radii, J, A, eta, max_inertia, 
     smallest = math.inf
     if count == 0:
         return smallest
-    LA = np.empty((n, n))
+    # One allocation for the scratch arrays, each a block of its rows.
+    work = np.empty((2 * n + 17, max(n, 3)))
+    LA = work[0:n, 0:n]
     if not cholesky(A, n, LA):
         return smallest
-    normal = np.empty(3)
-    point = np.empty(3)
-    Jp = np.zeros((3, n))
-    X = np.empty((n, 3))
-    B = np.empty((n, 3))
-    S = np.empty((3, 3))
-    Lp = np.empty((3, 3))
-    scratch = np.empty((3, 3))
-    vectors = np.empty((3, 3))
+    Jp = work[n:n + 3, 0:n]
+    Y = work[n + 3:2 * n + 3, 0:3]
+    S = work[2 * n + 3:2 * n + 6, 0:3]
+    Lp = work[2 * n + 6:2 * n + 9, 0:3]
+    scratch = work[2 * n + 9:2 * n + 12, 0:3]
+    vectors = work[2 * n + 12:2 * n + 15, 0:3]
+    normal = work[2 * n + 15, 0:3]
+    point = work[2 * n + 16, 0:3]
     exact = np.zeros((capsules.shape[0], count), dtype=np.bool_)  # nearest[c, o] not a bound
     for o in range(count):
         row = rows[o]
@@ -323,16 +324,15 @@ def _obstacles(t, rows, count, frames, capsules, radii, J, A, eta, max_inertia, 
             for k in range(3):
                 point[k] = a[k] + s * (b[k] - a[k])
             point_jacobian(J, point, capsules[c, 2], Jp)  # J_p = J_v - [p]x J_w
-            for i in range(n):
-                for k in range(3):
-                    B[i, k] = Jp[k, i]
-            cholesky_solve(LA, n, B, 3, X)
+            # J_p A^-1 J_p^T = Y^T Y with Y = L^-1 J_p^T (A = L L^T): one triangular solve.
+            lower_solve(LA, n, Jp.T, 3, Y)
             for i in range(3):
-                for j in range(3):
+                for j in range(i, 3):
                     acc = 0.0
                     for k in range(n):
-                        acc += Jp[i, k] * X[k, j]
+                        acc += Y[k, i] * Y[k, j]
                     S[i, j] = acc
+                    S[j, i] = acc
             capped_inverse3(S, max_inertia, Lp, scratch, vectors)
             for k in range(n):
                 acc = 0.0

@@ -36,14 +36,21 @@ def cholesky(M, m, L):
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def cholesky_solve(L, n, B, ncols, X):
-    """Solve (L L^T) X = B for the first ncols columns of B (n x ncols) into X."""
+def lower_solve(L, n, B, ncols, X):
+    """Solve L X = B (L lower triangular, n x n) for the first ncols columns of B into X."""
     for c in range(ncols):
         for i in range(n):
             s = B[i, c]
             for k in range(i):
                 s -= L[i, k] * X[k, c]
             X[i, c] = s / L[i, i]
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def cholesky_solve(L, n, B, ncols, X):
+    """Solve (L L^T) X = B for the first ncols columns of B (n x ncols) into X."""
+    lower_solve(L, n, B, ncols, X)
+    for c in range(ncols):
         for i in range(n - 1, -1, -1):
             s = X[i, c]
             for k in range(i + 1, n):
@@ -73,8 +80,31 @@ def capped_inverse3(S, max_inertia, out, a, V):
     """:func:`capped_inverse` of a 3x3 ``S``, with no allocation: ``a``, ``V`` (3, 3) scratch.
 
     The inverse is the adjugate over the determinant when ``S`` is positive definite
-    (Sylvester's criterion); near a singularity the eigenvalues are capped as there.
+    (Sylvester's criterion) and under the cap. Near a singularity, where one eigenvalue
+    alone is under the cap's (a point that a link moves in two directions only), that
+    eigenvalue is raised to it along its eigenvector and the result inverted the same way;
+    otherwise (two capped, or eigenvalues too close to tell the vector) the eigenvalues are
+    capped as in :func:`capped_inverse`.
     """
+    if _adjugate_inverse(S, out) and _under_cap(out, 3, max_inertia):
+        return False
+    floor = 1.0 / max_inertia
+    low, middle = _two_smallest_eigenvalues3(S)
+    if low < floor <= middle and middle - low > 1e-6 * (abs(middle) + floor):
+        # S + (floor - low) v v^T has the eigenvalue floor where S has low, the others kept.
+        vx, vy, vz = _eigenvector3(S, low)
+        raise_by = floor - low
+        for i, vi in enumerate((vx, vy, vz)):
+            for j, vj in enumerate((vx, vy, vz)):
+                a[i, j] = 0.5 * (S[i, j] + S[j, i]) + raise_by * vi * vj
+        if _adjugate_inverse(a, out):
+            return True
+    return _eigen_capped(S, 3, max_inertia, out, a, V)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _adjugate_inverse(S, out):
+    """The inverse of a symmetric 3x3 ``S`` into ``out`` if it is positive definite, else False."""
     s00, s01, s02 = S[0, 0], 0.5 * (S[0, 1] + S[1, 0]), 0.5 * (S[0, 2] + S[2, 0])
     s11, s12, s22 = S[1, 1], 0.5 * (S[1, 2] + S[2, 1]), S[2, 2]
     c00 = s11 * s22 - s12 * s12
@@ -82,16 +112,58 @@ def capped_inverse3(S, max_inertia, out, a, V):
     c02 = s01 * s12 - s02 * s11
     det = s00 * c00 + s01 * c01 + s02 * c02
     scale = max(abs(s00), abs(s11), abs(s22))
-    if s00 > 0.0 and s00 * s11 - s01 * s01 > 0.0 and det > 1e-12 * scale * scale * scale:
-        c11 = s00 * s22 - s02 * s02
-        c12 = s01 * s02 - s00 * s12
-        c22 = s00 * s11 - s01 * s01
-        out[0, 0], out[0, 1], out[0, 2] = c00 / det, c01 / det, c02 / det
-        out[1, 0], out[1, 1], out[1, 2] = c01 / det, c11 / det, c12 / det
-        out[2, 0], out[2, 1], out[2, 2] = c02 / det, c12 / det, c22 / det
-        if _under_cap(out, 3, max_inertia):
-            return False
-    return _eigen_capped(S, 3, max_inertia, out, a, V)
+    if not (s00 > 0.0 and s00 * s11 - s01 * s01 > 0.0 and det > 1e-12 * scale * scale * scale):
+        return False
+    c11 = s00 * s22 - s02 * s02
+    c12 = s01 * s02 - s00 * s12
+    c22 = s00 * s11 - s01 * s01
+    out[0, 0], out[0, 1], out[0, 2] = c00 / det, c01 / det, c02 / det
+    out[1, 0], out[1, 1], out[1, 2] = c01 / det, c11 / det, c12 / det
+    out[2, 0], out[2, 1], out[2, 2] = c02 / det, c12 / det, c22 / det
+    return True
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _two_smallest_eigenvalues3(S):
+    """The two smallest eigenvalues of a symmetric 3x3 ``S`` (closed form, trigonometric)."""
+    s00, s01, s02 = S[0, 0], 0.5 * (S[0, 1] + S[1, 0]), 0.5 * (S[0, 2] + S[2, 0])
+    s11, s12, s22 = S[1, 1], 0.5 * (S[1, 2] + S[2, 1]), S[2, 2]
+    off = s01 * s01 + s02 * s02 + s12 * s12
+    mean = (s00 + s11 + s22) / 3.0
+    d0, d1, d2 = s00 - mean, s11 - mean, s22 - mean
+    spread = math.sqrt((d0 * d0 + d1 * d1 + d2 * d2 + 2.0 * off) / 6.0)
+    if spread == 0.0:
+        return mean, mean
+    # det((S - mean I) / spread) / 2 = cos(3 phi)
+    det = (d0 * (d1 * d2 - s12 * s12) - s01 * (s01 * d2 - s12 * s02)
+           + s02 * (s01 * s12 - d1 * s02))
+    r = min(max(0.5 * det / (spread * spread * spread), -1.0), 1.0)
+    phi = math.acos(r) / 3.0
+    largest = mean + 2.0 * spread * math.cos(phi)
+    smallest = mean + 2.0 * spread * math.cos(phi + 2.0 * math.pi / 3.0)
+    return smallest, 3.0 * mean - largest - smallest
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _eigenvector3(S, value):
+    """A unit eigenvector of a symmetric 3x3 ``S`` for its simple eigenvalue ``value``.
+
+    The cross product of two rows of ``S - value I`` (both orthogonal to it), the largest of
+    the three pairs.
+    """
+    r0 = (S[0, 0] - value, 0.5 * (S[0, 1] + S[1, 0]), 0.5 * (S[0, 2] + S[2, 0]))
+    r1 = (r0[1], S[1, 1] - value, 0.5 * (S[1, 2] + S[2, 1]))
+    r2 = (r0[2], r1[2], S[2, 2] - value)
+    best, bx, by, bz = -1.0, 0.0, 0.0, 0.0
+    for u, v in ((r0, r1), (r0, r2), (r1, r2)):
+        cx = u[1] * v[2] - u[2] * v[1]
+        cy = u[2] * v[0] - u[0] * v[2]
+        cz = u[0] * v[1] - u[1] * v[0]
+        size = cx * cx + cy * cy + cz * cz
+        if size > best:
+            best, bx, by, bz = size, cx, cy, cz
+    norm = math.sqrt(best)
+    return bx / norm, by / norm, bz / norm
 
 
 @numba.njit(cache=True, nogil=True, inline="always")

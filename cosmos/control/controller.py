@@ -134,6 +134,7 @@ class OperationalSpaceController:
         self._at_flange = not self.robot.tool_offset.any()  # (the approximations' point)
         self._args: tuple[Any, ...] | None = None  # the arguments of the tick's kernel
         self._kernel: Any = None  # its compiled function for their types
+        self._repulsion: Any = None  # the obstacles' kernel, compiled for its arguments
         self._attracting = False  # whether the goal's pull is bounded (obstacles about)
 
     def _capsule_setup(self) -> None:
@@ -277,7 +278,9 @@ class OperationalSpaceController:
         pin.updateFramePlacements(eedp.model, eedp.data)  # refreshes the frame views
         if self.clearances.shape[1] < self.obstacles.rows.shape[0]:
             self.clearances = np.full((len(self._radii), self.obstacles.rows.shape[0]), np.inf)
-        self.clearance = _avoid.obstacles(
-            t, self.obstacles.rows, self.obstacles.count, self._frame_views, self._capsules,
-            self._radii, self._joint_jacobians, eedp.A, self.eta, eedp.max_inertia, self.tau,
-            self.clearances)
+        args = (float(t), self.obstacles.rows, len(self.obstacles.names), self._frame_views,
+                self._capsules, self._radii, self._joint_jacobians, eedp.A, self.eta,
+                eedp.max_inertia, self.tau, self.clearances)
+        if self._repulsion is None:  # (the arguments' types do not change)
+            self._repulsion = specialised(_avoid.obstacles, *args)
+        self.clearance = self._repulsion(*args)

@@ -24,6 +24,7 @@ from typing import IO, TYPE_CHECKING, Any
 import numba
 import numpy as np
 
+from cosmos._compiled import specialised
 from cosmos.control import _law
 from cosmos.errors import CosmosError
 
@@ -140,6 +141,7 @@ class Trace:
         self._writer = ThreadPoolExecutor(max_workers=1, thread_name_prefix="trace")
         self._pending: Future[None] | None = None
         self._arrays: tuple[Any, ...] | None = None  # what on_tick records from
+        self._record: Any = None  # the row kernel compiled for their types
         # Numba loads a compiled kernel from its cache at its first call, milliseconds each:
         # done here, on a scratch row, rather than during the run (the text is overwritten).
         scratch = np.zeros((1, len(self.names)))
@@ -154,7 +156,8 @@ class Trace:
             eedp = controller.eedp
             arrays = self._arrays = (eedp.position, controller.target, eedp.rotation, arm.q,
                                      arm.dq, controller.tau, self._limit, arm.force)
-        _record(self._rows, self._count, arm.t, loop.line, controller.clearance, *arrays)
+            self._record = specialised(_record, self._rows, 0, 0.0, 0, 0.0, *arrays)
+        self._record(self._rows, self._count, arm.t, loop.line, controller.clearance, *arrays)
         self._count += 1
         if self._count == len(self._rows):
             self.flush()
