@@ -1,7 +1,8 @@
 r"""Compiled arithmetic of the servo tick (numba): EEDPs from the joint-space model, and the law.
 
-Pinocchio computes the rigid-body quantities (``A``, ``b - g``, ``g``, the basic Jacobian
-``J``, ``h = J̇ q̇``, the tool pose); what is left of a tick is arithmetic on 6x6 matrices,
+Pinocchio computes the rigid-body quantities (``A``, ``b - g``, ``g``, the joint Jacobians and
+their time derivatives, the tool pose), from which the tool's ``J`` and ``h = J̇ q̇`` follow
+(:mod:`cosmos.control._kinematics`); what is left of a tick is arithmetic on 6x6 matrices,
 which these kernels do in one compiled call each, so the tick costs a few Pinocchio calls and
 not a few dozen NumPy calls. The formulas, with the paper's equation numbers, are those of
 :mod:`cosmos.control.eedp` and :mod:`cosmos.control.controller`; the tests check the kernels
