@@ -55,6 +55,8 @@ from cosmos.control.setpoint import Gains, SetPoint, TaskMode
 from cosmos.robot import Robot
 
 _NAN = float("nan")
+# (an Enum member read from its class costs 0.2 us here, a module name 0.01 us)
+_POSE, _POSITION, _JOINT = TaskMode.POSE, TaskMode.POSITION, TaskMode.JOINT
 
 
 class OperationalSpaceController:
@@ -233,15 +235,14 @@ class OperationalSpaceController:
         if avoiding or self._attracting:  # the goal's pull bounded while obstacles are about
             self._ws.params[_law.A_MAX] = self.attraction if avoiding else 0.0
             self._attracting = avoiding
-        if mode is TaskMode.JOINT:
+        if mode is _JOINT:
             eedp = self.eedp
             eedp.rigid_body(q, dq)  # (the law needs A and b - g only)
             _law.joint_law(eedp.A, eedp.b_minus_g, q, dq, setpoint.joints,
                            self.gains.joint_kp, self.gains.joint_kv, self.tau)
             self.target[:] = setpoint.position
-        elif (mode is TaskMode.POSITION or self.source is None
-              or not self._approximated(q, dq, setpoint)):
-            self._tick(q, dq, setpoint, 6 if mode is TaskMode.POSE else 3, False)
+        elif mode is _POSITION or self.source is None or not self._approximated(q, dq, setpoint):
+            self._tick(q, dq, setpoint, 6 if mode is _POSE else 3, False)
         if avoiding:
             self._avoid(t)
         else:
