@@ -115,7 +115,7 @@ class OperationalSpaceController:
         self._ws.limits[0], self._ws.limits[1] = self.robot.lower, self.robot.upper
         self.limit_range = float(params[_law.LIMIT_RANGE])
         self.eta = _checks.positive("eta", eta, allow_zero=True)
-        self.attraction = _checks.positive("attraction", attraction)
+        self._attraction = _checks.positive("attraction", attraction)
         self.tau = self._ws.tau
         self.error = self._ws.state[0:6]
         self.error_rate = self._ws.state[6:12]
@@ -205,6 +205,11 @@ class OperationalSpaceController:
         return self._ws.constraint
 
     @property
+    def attraction(self) -> float:
+        """The bound [m/s^2] on the goal's linear acceleration command while obstacles are about."""
+        return self._attraction
+
+    @property
     def posture(self) -> np.ndarray:
         """The posture (n,) [rad] held in the null space of a redundant task."""
         return self._ws.posture
@@ -232,8 +237,8 @@ class OperationalSpaceController:
         :meth:`Robot.check_configuration` if they come from elsewhere.
         """
         avoiding = bool(self.obstacles.names)
-        if avoiding or self._attracting:  # the goal's pull bounded while obstacles are about
-            self._ws.params[_law.A_MAX] = self.attraction if avoiding else 0.0
+        if avoiding is not self._attracting:  # the goal's pull bounded while obstacles are about
+            self._ws.params[_law.A_MAX] = self._attraction if avoiding else 0.0
             self._attracting = avoiding
         if mode is _JOINT:
             eedp = self.eedp
