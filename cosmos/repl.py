@@ -18,6 +18,7 @@ import argparse
 import os
 import queue
 import threading
+import time
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -123,6 +124,9 @@ class Runner:
             except queue.Empty:
                 with self.lock:
                     self._hold()
+                # The lock is not fair: taken again at once, a thread waiting for it (a query,
+                # the prompt's status line) could wait for seconds on a loaded machine.
+                time.sleep(0)
                 continue
             if job is None:
                 break

@@ -276,11 +276,15 @@ def obstacles(t, rows, count, frames, capsules, radii, J, A, eta, max_inertia, t
         exact (``nearest`` holds exact values for the pairs within their margin and for the
         nearest pair; the others may be lower bounds).
     """
-    if A.shape[0] == 6:  # the PUMA: the loops' bounds known when compiled
-        return _obstacles(t, rows, count, frames, capsules, radii, J, A, eta, max_inertia, tau,
-                          nearest, 6)
     return _obstacles(t, rows, count, frames, capsules, radii, J, A, eta, max_inertia, tau,
                       nearest, A.shape[0])
+
+
+@numba.njit(cache=True, nogil=True)
+def obstacles6(t, rows, count, frames, capsules, radii, J, A, eta, max_inertia, tau, nearest):
+    """:func:`obstacles` for six joints (the PUMA), the loops' bounds known when compiled."""
+    return _obstacles(t, rows, count, frames, capsules, radii, J, A, eta, max_inertia, tau,
+                      nearest, 6)
 
 
 @numba.njit(cache=True, nogil=True, inline="always")

@@ -403,6 +403,18 @@ def _tick(A, b_minus_g, g_hold, J, h, position, R, q, dq, sp, m, given, scale, p
     return status
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _packed(joint_jacobians, joint_jacobians_dot, support, A, b_minus_g, g_hold, position, R, q,
+            dq, sp, m, given, buffer, n):
+    """:func:`packed_tick` for ``n`` joints and ``m`` task coordinates."""
+    (Lam, Jbar, mu, p, state, tau, posture, posture_kp, gains, scale, params, constraint,
+     limits, J, h) = _views(buffer, n)
+    point_jacobian(joint_jacobians, position, support, J)
+    point_acceleration(joint_jacobians, joint_jacobians_dot, dq, position, support, h)
+    return _tick(A, b_minus_g, g_hold, J, h, position, R, q, dq, sp, m, given, scale, params,
+                 Lam, Jbar, mu, p, gains, posture, posture_kp, state, tau, constraint, limits, n)
+
+
 @numba.njit(cache=True, nogil=True)
 def packed_tick(joint_jacobians, joint_jacobians_dot, support, A, b_minus_g, g_hold, position, R,
                 q, dq, sp, m, given, buffer):
@@ -413,23 +425,40 @@ def packed_tick(joint_jacobians, joint_jacobians_dot, support, A, b_minus_g, g_h
     task coordinates, or, if ``given``, taken as they are in the buffer (an approximation's,
     for a pose task). The other arguments are Pinocchio's arrays, the caller's state and
     set-point, and the buffer, which live as long as the controller, so that the call's
-    arguments are built once. Returns the EEDPs' status.
+    arguments are built once. Returns the EEDPs' status. For any arm; see
+    :func:`tick_kernel` for the six-joint ones.
     """
-    n = q.size
-    (Lam, Jbar, mu, p, state, tau, posture, posture_kp, gains, scale, params, constraint,
-     limits, J, h) = _views(buffer, n)
-    point_jacobian(joint_jacobians, position, support, J)
-    point_acceleration(joint_jacobians, joint_jacobians_dot, dq, position, support, h)
-    if n == 6:  # the PUMA: the loops' bounds known when compiled (about 25 % faster)
-        if m == 6:
-            return _tick(A, b_minus_g, g_hold, J, h, position, R, q, dq, sp, 6, given, scale,
-                         params, Lam, Jbar, mu, p, gains, posture, posture_kp, state, tau,
-                         constraint, limits, 6)
-        return _tick(A, b_minus_g, g_hold, J, h, position, R, q, dq, sp, 3, given, scale,
-                     params, Lam, Jbar, mu, p, gains, posture, posture_kp, state, tau,
-                     constraint, limits, 6)
-    return _tick(A, b_minus_g, g_hold, J, h, position, R, q, dq, sp, m, given, scale, params,
-                 Lam, Jbar, mu, p, gains, posture, posture_kp, state, tau, constraint, limits, n)
+    return _packed(joint_jacobians, joint_jacobians_dot, support, A, b_minus_g, g_hold,
+                   position, R, q, dq, sp, m, given, buffer, q.size)
+
+
+@numba.njit(cache=True, nogil=True)
+def _pose_tick6(joint_jacobians, joint_jacobians_dot, support, A, b_minus_g, g_hold, position, R,
+                q, dq, sp, m, given, buffer):
+    """:func:`packed_tick` for six joints and a pose task (``m`` = 6), its bounds constant."""
+    return _packed(joint_jacobians, joint_jacobians_dot, support, A, b_minus_g, g_hold,
+                   position, R, q, dq, sp, 6, given, buffer, 6)
+
+
+@numba.njit(cache=True, nogil=True)
+def _position_tick6(joint_jacobians, joint_jacobians_dot, support, A, b_minus_g, g_hold,
+                    position, R, q, dq, sp, m, given, buffer):
+    """:func:`packed_tick` for six joints and a position task (``m`` = 3), its bounds constant."""
+    return _packed(joint_jacobians, joint_jacobians_dot, support, A, b_minus_g, g_hold,
+                   position, R, q, dq, sp, 3, given, buffer, 6)
+
+
+def tick_kernel(n: int, m: int):  # type: ignore[no-untyped-def]
+    """The compiled tick (:func:`packed_tick`'s arguments) for ``n`` joints and ``m`` coordinates.
+
+    For six joints (the PUMA) a kernel with the joint count and the task size as constants, so
+    that the compiler knows every loop's bound (about 25 % faster); each is a separate kernel,
+    compiled (or loaded from numba's cache) when first used, since one kernel holding every
+    case took a minute to compile.
+    """
+    if n == 6:
+        return _pose_tick6 if m == 6 else _position_tick6
+    return packed_tick
 
 
 @numba.njit(cache=True, nogil=True, inline="always")

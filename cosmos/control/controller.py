@@ -275,7 +275,7 @@ class OperationalSpaceController:
                 eedp.data.J, eedp.data.dJ, eedp.support, eedp.A, eedp.b_minus_g,
                 eedp.gravity_torque, eedp.position, eedp.rotation, q, dq, setpoint.cartesian,
                 m, given, self._ws.buffer)
-            self._kernel = specialised(_law.packed_tick, *args)
+            self._kernel = specialised(_law.tick_kernel(q.size, m), *args)
         eedp.settle(self._kernel(*args), m, q)
 
     def _avoid(self, t: float) -> None:
@@ -288,5 +288,6 @@ class OperationalSpaceController:
                 self._capsules, self._radii, self._joint_jacobians, eedp.A, self.eta,
                 eedp.max_inertia, self.tau, self.clearances)
         if self._repulsion is None:  # (the arguments' types do not change)
-            self._repulsion = specialised(_avoid.obstacles, *args)
+            kernel = _avoid.obstacles6 if eedp.A.shape[0] == 6 else _avoid.obstacles
+            self._repulsion = specialised(kernel, *args)
         self.clearance = self._repulsion(*args)
