@@ -21,7 +21,7 @@ import numpy as np
 
 from cosmos.control import _avoid, geometry
 from cosmos.control._kinematics import point_acceleration, point_jacobian
-from cosmos.control._linalg import capped_inverse, cholesky, cholesky_solve
+from cosmos.control._linalg import capped_inverse_into, cholesky, cholesky_solve
 
 #: Status codes returned by :func:`end_effector_dynamics`.
 REGULAR = 0  # the exact inverse of J A^-1 J^T was used
@@ -54,24 +54,23 @@ def end_effector_dynamics(A, b_minus_g, g_hold, J, h, m, scale, max_inertia,
     Returns:
         REGULAR, CAPPED or NOT_POSITIVE.
     """
-    LA = np.empty((n, n))
-    X = np.empty((n, m))  # A^-1 J^T
-    B = np.empty((n, m))
+    # One allocation for the scratch: the factors of A and of S, A^-1 J^T, and S.
+    work = np.empty((2 * n + 2 * m, max(n, m)))
+    LA = work[0:n, 0:n]
+    X = work[n:2 * n, 0:m]  # A^-1 J^T
+    S = work[2 * n:2 * n + m, 0:m]
+    LS = work[2 * n + m:2 * n + 2 * m, 0:m]
     if not cholesky(A, n, LA):
         return NOT_POSITIVE
-    for i in range(n):
-        for c in range(m):
-            B[i, c] = J[c, i]
-    cholesky_solve(LA, n, B, m, X)
+    cholesky_solve(LA, n, J.T, m, X)
     # Scaled inverse task inertia  S J A^-1 J^T S, eq. (20)/(45) before inversion.
-    S = np.empty((m, m))
     for i in range(m):
         for j in range(m):
             s = 0.0
             for k in range(n):
                 s += J[i, k] * X[k, j]
             S[i, j] = s * scale[i] * scale[j]
-    status = CAPPED if capped_inverse(S, m, max_inertia, Lam) else REGULAR
+    status = CAPPED if capped_inverse_into(S, m, max_inertia, Lam, LS) else REGULAR
     for i in range(m):
         for j in range(m):
             Lam[i, j] *= scale[i] * scale[j]
@@ -203,8 +202,12 @@ def operational_law(A, b_minus_g, J, h, position, R, q, dq, sp, gains, m, postur
             s += J[i, k] * dq[k]
         xdot[i] = s  # eq. (3)
     complying = constraint[0] != 0.0
-    projector = np.empty((3, 3))
-    curvature = np.empty(3)
+    work = np.empty((6, 6))  # one allocation for the scratch below
+    projector = work[0:3, 0:3]
+    curvature = work[3, 0:3]
+    stiff = work[3, 3:6]
+    qc = work[4, 0:4]
+    pull = work[5, 0:6]
     if complying:
         geometry.constrain(constraint, position, xdot, x_d, projector, curvature)
     else:
@@ -214,7 +217,6 @@ def operational_law(A, b_minus_g, J, h, position, R, q, dq, sp, gains, m, postur
         e[i] = position[i] - x_d[i]
         de[i] = xdot[i] - (0.0 if complying else sp[7 + i])
     if m == 6:
-        qc = np.empty(4)
         _quat_from_matrix(R, qc)
         _orientation_error(qc, sp, e[3:6])
         for i in range(3):
@@ -225,7 +227,6 @@ def operational_law(A, b_minus_g, J, h, position, R, q, dq, sp, gains, m, postur
             de[i] = 0.0
     # Figure 1: F_m = a_d - K_p e - K_v de; with obstacles about, |K_p e| <= a_max for the
     # position (the goal's attraction bounded; the feed-forward and the damping are kept).
-    pull = np.empty(6)
     for i in range(m):
         s = 0.0
         for k in range(6):
@@ -243,7 +244,6 @@ def operational_law(A, b_minus_g, J, h, position, R, q, dq, sp, gains, m, postur
         F_m[i] = s
     if complying:
         # The selection on F_m: Omega_n F_m in the normal directions, damping in the free ones.
-        stiff = np.empty(3)
         for i in range(3):
             stiff[i] = F_m[i]
         for i in range(3):

@@ -67,9 +67,17 @@ def capped_inverse(S, m, max_inertia, out):
     Frobenius norm, or Gershgorin's largest row sum) is under the cap: then it is exact and no
     eigenvalue exceeds the cap. Otherwise the eigen-decomposition caps the eigenvalues.
     """
-    LS = np.empty((m, m))
-    if cholesky(S, m, LS):
-        cholesky_solve(LS, m, np.eye(m), m, out)
+    return capped_inverse_into(S, m, max_inertia, out, np.empty((m, m)))
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def capped_inverse_into(S, m, max_inertia, out, L):
+    """:func:`capped_inverse` with ``L`` (m, m) as the scratch of its Cholesky factor."""
+    if cholesky(S, m, L):
+        for i in range(m):  # solve L L^T X = I in place in out
+            for j in range(m):
+                out[i, j] = 1.0 if i == j else 0.0
+        cholesky_solve(L, m, out, m, out)
         if _under_cap(out, m, max_inertia):
             return False
     return _eigen_capped(S, m, max_inertia, out, np.empty((m, m)), np.empty((m, m)))
