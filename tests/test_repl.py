@@ -265,3 +265,26 @@ def test_a_session_at_the_terminal(tmp_path):
         except OSError:
             pass
     assert "MOVE TO p IN 0.5 S" in (tmp_path / "history").read_text()  # kept for next time
+
+
+def test_a_waiting_thread_gets_the_servo_lock_between_two_holds(session):
+    """The servo thread holds the arm in turns of ten ticks and lets a waiting query in.
+
+    (Taking its lock again at once, it kept a query waiting for up to hundreds of turns.)
+    """
+    runner = session.runner
+    turns = [0]
+    hold = runner._hold
+
+    def counted() -> None:
+        turns[0] += 1
+        hold()
+
+    runner._hold = counted  # (the servo thread calls it through the instance)
+    worst = 0
+    for _ in range(20):
+        time.sleep(0.02)
+        before = turns[0]
+        with runner.lock:
+            worst = max(worst, turns[0] - before)
+    assert worst <= 3
