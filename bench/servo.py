@@ -9,7 +9,7 @@ Prints, for the PUMA 560 at a non-singular configuration:
       (c) simulates three times the seconds in all), and the closed-loop tick as a multiple of
       it,
   (d) the tick with three obstacles active near the arm (every link checked against each)
-      against the tick without, measured in the same run.
+      against the tick without, measured in the same run, in five interleaved pairs.
 
 Medians over repeated batches; the ratio is the figure to compare across machines, since both
 sides are measured in the same run on the same (shared, noisy) machine.
@@ -119,13 +119,16 @@ def main(argv: list[str] | None = None) -> int:
 
     avoiding_tick()
     near = int(np.sum(avoiding.clearances[:, :3] < 0.10))
-    t_plain, t_avoid = [], []
-    for _ in range(3):
+    # In pairs, the ratio taken in each (a slow minute slows both sides of a pair alike).
+    t_plain, t_avoid, pair_ratios = [], [], []
+    for _ in range(5):
         t_plain.append(median_us(tick, repeats=repeats, batch=batch))
         t_avoid.append(median_us(avoiding_tick, repeats=repeats, batch=batch))
+        pair_ratios.append(t_avoid[-1] / t_plain[-1])
     plain, avoid = statistics.median(t_plain), statistics.median(t_avoid)
-    print(f"  (d) servo tick, three obstacles      {avoid:8.2f} us   ratio  {avoid / plain:5.2f} x "
-          f"the tick without ({plain:.2f} us); {near} of the "
+    print(f"  (d) servo tick, three obstacles      {avoid:8.2f} us   ratio  "
+          f"{statistics.median(pair_ratios):5.2f} x the tick without ({plain:.2f} us; median of "
+          f"5 pairs' ratios, {min(pair_ratios):.2f}-{max(pair_ratios):.2f}); {near} of the "
           f"{avoiding.clearances.shape[0] * 3} link-obstacle pairs within the margin")
     # The closed loops in rounds, each beside a measurement of computeAllTerms, so that a
     # slow minute slows both sides of each round's ratio alike.
