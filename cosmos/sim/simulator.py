@@ -64,6 +64,8 @@ class Simulator:
         self.q = self._state[0]
         self.dq = self._state[1]
         self._state[2], self._state[3] = self.robot.lower, self.robot.upper
+        self._arrays = (self.model, self.data, self.q, self.dq, self._state)
+        self._commanded: np.ndarray | None = None  # the torque array last checked
         self.tau = np.zeros(n)
         self.force = np.zeros(3)
         self._tau_total = np.zeros(n)
@@ -93,6 +95,7 @@ class Simulator:
             raise ArgumentError(
                 "period", f"a whole number of integration steps dt = {dt:g} s", f"{period:g} s")
         self.dt, self.period, self.substeps = dt, period, substeps
+        self._substeps = range(substeps)
 
     def reset(self, q: npt.ArrayLike, dq: npt.ArrayLike | None = None, t: float = 0.0) -> None:
         """Put the arm at ``q`` (n,) [rad] with rates ``dq`` (default: at rest) at time ``t``."""
@@ -121,20 +124,28 @@ class Simulator:
                 left in the last finite state.
         """
         applied = self.tau
-        if tau.shape != applied.shape:
-            raise ArgumentError("tau", f"a vector of {applied.size} torques", f"shape {tau.shape}")
-        if not _integrate.saturate(tau, self._limit, applied):
+        if tau is not self._commanded:  # (the servo loop gives the same array every tick)
+            self._take_command(tau)
+        if not self._saturate(tau, self._limit, applied):
             raise SimulationError(f"the torque command is not finite at t = {self.t:.4f} s: "
                                   f"{np.asarray(tau).tolist()} N m")
         if self._pushing or self.friction:
             self._step_with_forces()
         else:  # (the servo loop's usual case, kept to the two calls per integration step)
-            model, data, q, dq, state = self.model, self.data, self.q, self.dq, self._state
+            model, data, q, dq, state = self._arrays
             dt, max_rate, integrate, aba = self.dt, self.max_rate, self._integrate, pin.aba
-            for _ in range(self.substeps):
+            for _ in self._substeps:
                 if not integrate(state, aba(model, data, q, dq, applied, _WORLD), dt, max_rate):
                     self._blown_up(applied)
         self.t += self.period
+
+    def _take_command(self, tau: np.ndarray) -> None:
+        """Check a torque array given for the first time, and compile the saturation for it."""
+        if not isinstance(tau, np.ndarray) or tau.shape != self.tau.shape:
+            shape = tau.shape if isinstance(tau, np.ndarray) else type(tau).__name__
+            raise ArgumentError("tau", f"a vector of {self.tau.size} torques", f"shape {shape}")
+        self._saturate = specialised(_integrate.saturate, tau, self._limit, self.tau)
+        self._commanded = tau
 
     def _step_with_forces(self) -> None:
         """One servo period with an external force or friction added to the saturated torque."""
