@@ -22,4 +22,7 @@ def specialised(kernel: Any, *args: Any) -> Callable[..., Any]:
     the same types as ``args`` (the same arrays, or arrays of the same dtype, dimensions and
     layout), and take it again when they change.
     """
-    return kernel.compile(tuple(numba.typeof(a) for a in args))  # type: ignore[no-any-return]
+    compile_for = getattr(kernel, "compile", None)
+    if compile_for is None:  # (numba's JIT disabled: the kernel is the Python function)
+        return kernel  # type: ignore[no-any-return]
+    return compile_for(tuple(numba.typeof(a) for a in args))  # type: ignore[no-any-return]

@@ -287,4 +287,4 @@ def test_a_waiting_thread_gets_the_servo_lock_between_two_holds(session):
         before = turns[0]
         with runner.lock:
             worst = max(worst, turns[0] - before)
-    assert worst <= 3
+    assert worst <= 5

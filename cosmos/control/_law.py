@@ -49,7 +49,8 @@ def end_effector_dynamics(A, b_minus_g, g_hold, J, h, m, scale, max_inertia,
         mu: output :math:`\mu` (6,), leading m used.
         p: output :math:`p` (6,), leading m used.
         n: the number of joints (``A.shape[0]``), passed so that a caller that knows it
-            (:func:`packed_tick`) gives the loops their bounds at compile time.
+            (the six-joint kernels of :func:`tick_kernel`) gives the loops their bounds at
+            compile time.
 
     Returns:
         REGULAR, CAPPED or NOT_POSITIVE.

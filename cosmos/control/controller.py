@@ -135,8 +135,10 @@ class OperationalSpaceController:
         self._r0z0 = np.zeros(2)
         self._at_flange = not self.robot.tool_offset.any()  # (the approximations' point)
         self._args: tuple[Any, ...] | None = None  # the arguments of the tick's kernel
-        self._kernel: Any = None  # its compiled function for their types
+        self._kernel: Any = None  # its dispatcher, or its compiled function for their types
+        self._bound = False  # whether _kernel is the compiled function
         self._repulsion: Any = None  # the obstacles' kernel, compiled for its arguments
+        self._repulsion_for: tuple[Any, Any] = (None, None)  # (rows, clearances) it was for
         self._attracting = False  # whether the goal's pull is bounded (obstacles about)
 
     def _capsule_setup(self) -> None:
@@ -262,8 +264,10 @@ class OperationalSpaceController:
         the caller has computed them and set the EEDPs (an approximation's). The call's
         arguments (every array the controller, Pinocchio's data and the caller keep) are built
         once, and again only when ``q``, ``dq``, the set-point, ``m`` or ``given`` differ from
-        the last tick's; with them, the kernel's compiled function for their types
-        (:func:`cosmos._compiled.specialised`).
+        the last tick's. A call with new arguments goes through numba's dispatcher, which
+        checks their types; when the same arguments come a second time (a servo loop's own
+        arrays), the kernel's compiled function for their types is taken
+        (:func:`cosmos._compiled.specialised`) and called directly from then on.
         """
         eedp = self.eedp
         if not given:
@@ -275,7 +279,11 @@ class OperationalSpaceController:
                 eedp.data.J, eedp.data.dJ, eedp.support, eedp.A, eedp.b_minus_g,
                 eedp.gravity_torque, eedp.position, eedp.rotation, q, dq, setpoint.cartesian,
                 m, given, self._ws.buffer)
-            self._kernel = specialised(_law.tick_kernel(q.size, m), *args)
+            self._kernel = _law.tick_kernel(q.size, m)
+            self._bound = False
+        elif not self._bound:
+            self._kernel = specialised(self._kernel, *args)
+            self._bound = True
         eedp.settle(self._kernel(*args), m, q)
 
     def _avoid(self, t: float) -> None:
@@ -287,7 +295,10 @@ class OperationalSpaceController:
         args = (float(t), self.obstacles.rows, len(self.obstacles.names), self._frame_views,
                 self._capsules, self._radii, self._joint_jacobians, eedp.A, self.eta,
                 eedp.max_inertia, self.tau, self.clearances)
-        if self._repulsion is None:  # (the arguments' types do not change)
+        if args[1] is not self._repulsion_for[0] or args[11] is not self._repulsion_for[1]:
+            # The compiled function for these arrays' types (the others are the controller's):
+            # taken again when the rows or the clearances are new arrays.
             kernel = _avoid.obstacles6 if eedp.A.shape[0] == 6 else _avoid.obstacles
             self._repulsion = specialised(kernel, *args)
+            self._repulsion_for = (args[1], args[11])
         self.clearance = self._repulsion(*args)

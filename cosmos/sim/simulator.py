@@ -76,8 +76,9 @@ class Simulator:
         self.t = 0.0
         self.set_timing(dt, period)
         self.reset(self.robot.posture("home") if q0 is None else q0)
-        # Numba loads a compiled kernel from its cache at its first call, milliseconds each:
-        # done here, on scratch copies, rather than during the first servo period.
+        # Numba loads a compiled kernel from its cache at its first use, milliseconds each:
+        # done here rather than during the first servo period (saturate and friction on
+        # scratch outputs; the integrator's compiled function taken for the step's own types).
         _integrate.saturate(self.tau, self._limit, self._tau_total)
         ddq = pin.aba(self.model, self.data, self.q, self.dq, self.tau, _WORLD)
         self._integrate = specialised(_integrate.integrate, self._state, ddq, self.dt,
@@ -94,8 +95,13 @@ class Simulator:
         if substeps < 1 or abs(substeps * dt - period) > 1e-9 * period:
             raise ArgumentError(
                 "period", f"a whole number of integration steps dt = {dt:g} s", f"{period:g} s")
-        self.dt, self.period, self.substeps = dt, period, substeps
+        self.dt, self.period = dt, period
         self._substeps = range(substeps)
+
+    @property
+    def substeps(self) -> int:
+        """Integration steps per :meth:`step` (set with :meth:`set_timing`)."""
+        return len(self._substeps)
 
     def reset(self, q: npt.ArrayLike, dq: npt.ArrayLike | None = None, t: float = 0.0) -> None:
         """Put the arm at ``q`` (n,) [rad] with rates ``dq`` (default: at rest) at time ``t``."""
@@ -151,7 +157,7 @@ class Simulator:
         """One servo period with an external force or friction added to the saturated torque."""
         model, data, q, dq, state = self.model, self.data, self.q, self.dq, self._state
         applied = self._tau_total
-        for _ in range(self.substeps):
+        for _ in self._substeps:
             applied[:] = self.tau
             if self._pushing:
                 J = pin.computeFrameJacobian(model, data, q, self.robot.tool_frame, _LWA)
