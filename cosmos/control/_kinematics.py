@@ -42,24 +42,25 @@ def point_jacobian(joint_jacobians, point, support, out):
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def point_acceleration(joint_jacobians, joint_jacobians_dot, dq, point, support, out):
-    r"""The point's :math:`\dot J \dot q` (6,) into ``out``: linear, then angular."""
-    vx = vy = vz = wx = wy = wz = 0.0  # J dq over the joints up to support: (v_O, omega)
-    ax = ay = az = bx = by = bz = 0.0  # dJ dq: (linear, angular)
+def _times_rates(jacobians, dq, support):
+    """The columns up to ``support`` of a (6, n) joint Jacobian times ``dq``: six numbers."""
+    x = y = z = u = v = w = 0.0
     for k in range(support + 1):
         r = dq[k]
-        vx += joint_jacobians[0, k] * r
-        vy += joint_jacobians[1, k] * r
-        vz += joint_jacobians[2, k] * r
-        wx += joint_jacobians[3, k] * r
-        wy += joint_jacobians[4, k] * r
-        wz += joint_jacobians[5, k] * r
-        ax += joint_jacobians_dot[0, k] * r
-        ay += joint_jacobians_dot[1, k] * r
-        az += joint_jacobians_dot[2, k] * r
-        bx += joint_jacobians_dot[3, k] * r
-        by += joint_jacobians_dot[4, k] * r
-        bz += joint_jacobians_dot[5, k] * r
+        x += jacobians[0, k] * r
+        y += jacobians[1, k] * r
+        z += jacobians[2, k] * r
+        u += jacobians[3, k] * r
+        v += jacobians[4, k] * r
+        w += jacobians[5, k] * r
+    return x, y, z, u, v, w
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def point_acceleration(joint_jacobians, joint_jacobians_dot, dq, point, support, out):
+    r"""The point's :math:`\dot J \dot q` (6,) into ``out``: linear, then angular."""
+    vx, vy, vz, wx, wy, wz = _times_rates(joint_jacobians, dq, support)  # (v_O, omega)
+    ax, ay, az, bx, by, bz = _times_rates(joint_jacobians_dot, dq, support)  # dJ dq
     px, py, pz = point[0], point[1], point[2]
     vx, vy, vz = vx + wy * pz - wz * py, vy + wz * px - wx * pz, vz + wx * py - wy * px  # v_p
     out[0] = ax + by * pz - bz * py + wy * vz - wz * vy

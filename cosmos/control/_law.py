@@ -15,6 +15,7 @@ Set-point rows use the layout of :mod:`cosmos.control.setpoint`:
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numba
 import numpy as np
@@ -386,34 +387,29 @@ class Workspace:
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _tick(A, b_minus_g, g_hold, J, h, position, R, q, dq, sp, m, given, scale, params, Lam,
-          Jbar, mu, p, gains, posture, posture_kp, state, tau, constraint, limits, n):
-    """One tick: the exact EEDPs (unless ``given``), the law and the joint limits' potential.
+def _packed(joint_jacobians, joint_jacobians_dot, support, A, b_minus_g, g_hold, position, R, q,
+            dq, sp, m, given, buffer, n):
+    """:func:`packed_tick` for ``n`` joints and ``m`` task coordinates.
 
-    The arguments are those of :func:`end_effector_dynamics`, :func:`operational_law` and
-    :func:`cosmos.control._avoid.joint_limits`, with ``params`` as in :class:`Workspace`.
-    Returns the EEDPs' status (REGULAR for given ones).
+    The tool's J and h, the exact EEDPs (unless ``given``: then Lambda, Jbar, mu and p are an
+    approximation's, already in the buffer), the law (:func:`operational_law`) and the joint
+    limits' potential (:func:`cosmos.control._avoid.joint_limits`). Returns the EEDPs' status
+    (REGULAR for given ones).
     """
+    (Lam, Jbar, mu, p, state, tau, posture, posture_kp, gains, scale, params, constraint,
+     limits, J, h) = _views(buffer, n)
+    point_jacobian(joint_jacobians, position, support, J)
+    point_acceleration(joint_jacobians, joint_jacobians_dot, dq, position, support, h)
     status = REGULAR
     if not given:
         status = end_effector_dynamics(A, b_minus_g, g_hold, J, h, m, scale,
                                        params[MAX_INERTIA], Lam, Jbar, mu, p, n)
     if status != NOT_POSITIVE:
-        law_tick(A, b_minus_g, J, h, position, R, q, dq, sp, m, status == CAPPED, params, Lam,
-                 Jbar, mu, p, gains, posture, posture_kp, state, tau, constraint, limits, n)
+        operational_law(A, b_minus_g, J, h, position, R, q, dq, sp, gains, m, posture,
+                        posture_kp, params[NULL_KV], status == CAPPED, Lam, Jbar, mu, p, state,
+                        tau, constraint, params[FREE_KV], params[A_MAX], n)
+        _avoid.joint_limits(q, limits, A, params[LIMIT_ETA], params[LIMIT_RANGE], tau, n)
     return status
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
-def _packed(joint_jacobians, joint_jacobians_dot, support, A, b_minus_g, g_hold, position, R, q,
-            dq, sp, m, given, buffer, n):
-    """:func:`packed_tick` for ``n`` joints and ``m`` task coordinates."""
-    (Lam, Jbar, mu, p, state, tau, posture, posture_kp, gains, scale, params, constraint,
-     limits, J, h) = _views(buffer, n)
-    point_jacobian(joint_jacobians, position, support, J)
-    point_acceleration(joint_jacobians, joint_jacobians_dot, dq, position, support, h)
-    return _tick(A, b_minus_g, g_hold, J, h, position, R, q, dq, sp, m, given, scale, params,
-                 Lam, Jbar, mu, p, gains, posture, posture_kp, state, tau, constraint, limits, n)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -449,7 +445,7 @@ def _position_tick6(joint_jacobians, joint_jacobians_dot, support, A, b_minus_g,
                    position, R, q, dq, sp, 3, given, buffer, 6)
 
 
-def tick_kernel(n: int, m: int):  # type: ignore[no-untyped-def]
+def tick_kernel(n: int, m: int) -> Any:
     """The compiled tick (:func:`packed_tick`'s arguments) for ``n`` joints and ``m`` coordinates.
 
     For six joints (the PUMA) a kernel with the joint count and the task size as constants, so
@@ -460,17 +456,3 @@ def tick_kernel(n: int, m: int):  # type: ignore[no-untyped-def]
     if n == 6:
         return _pose_tick6 if m == 6 else _position_tick6
     return packed_tick
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
-def law_tick(A, b_minus_g, J, h, position, R, q, dq, sp, m, capped, params, Lam, Jbar, mu, p,
-             gains, posture, posture_kp, state, tau, constraint, limits, n):
-    """The law and the joint limits' potential for ``m`` task coordinates, the EEDPs given.
-
-    ``Lam``, ``Jbar``, ``mu`` and ``p`` hold EEDPs computed before (:func:`end_effector_dynamics`),
-    or from elsewhere (an approximation: :mod:`cosmos.control.approximation`, a pose task).
-    """
-    operational_law(A, b_minus_g, J, h, position, R, q, dq, sp, gains, m, posture, posture_kp,
-                    params[NULL_KV], capped, Lam, Jbar, mu, p, state, tau, constraint,
-                    params[FREE_KV], params[A_MAX], n)
-    _avoid.joint_limits(q, limits, A, params[LIMIT_ETA], params[LIMIT_RANGE], tau, n)

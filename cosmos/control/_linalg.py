@@ -102,19 +102,28 @@ def capped_inverse3(S, max_inertia, out, a, V):
         # S + (floor - low) v v^T has the eigenvalue floor where S has low, the others kept.
         vx, vy, vz = _eigenvector3(S, low)
         raise_by = floor - low
-        for i, vi in enumerate((vx, vy, vz)):
-            for j, vj in enumerate((vx, vy, vz)):
-                a[i, j] = 0.5 * (S[i, j] + S[j, i]) + raise_by * vi * vj
+        s00, s01, s02, s11, s12, s22 = _symmetric3(S)
+        a[0, 0], a[0, 1], a[0, 2] = s00 + raise_by * vx * vx, s01 + raise_by * vx * vy, \
+            s02 + raise_by * vx * vz
+        a[1, 1], a[1, 2], a[2, 2] = s11 + raise_by * vy * vy, s12 + raise_by * vy * vz, \
+            s22 + raise_by * vz * vz
+        a[1, 0], a[2, 0], a[2, 1] = a[0, 1], a[0, 2], a[1, 2]
         if _adjugate_inverse(a, out):
             return True
     return _eigen_capped(S, 3, max_inertia, out, a, V)
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
+def _symmetric3(S):
+    """The six entries (00, 01, 02, 11, 12, 22) of the symmetric part of a 3x3 ``S``."""
+    return (S[0, 0], 0.5 * (S[0, 1] + S[1, 0]), 0.5 * (S[0, 2] + S[2, 0]), S[1, 1],
+            0.5 * (S[1, 2] + S[2, 1]), S[2, 2])
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
 def _adjugate_inverse(S, out):
     """The inverse of a symmetric 3x3 ``S`` into ``out`` if it is positive definite, else False."""
-    s00, s01, s02 = S[0, 0], 0.5 * (S[0, 1] + S[1, 0]), 0.5 * (S[0, 2] + S[2, 0])
-    s11, s12, s22 = S[1, 1], 0.5 * (S[1, 2] + S[2, 1]), S[2, 2]
+    s00, s01, s02, s11, s12, s22 = _symmetric3(S)
     c00 = s11 * s22 - s12 * s12
     c01 = s02 * s12 - s01 * s22
     c02 = s01 * s12 - s02 * s11
@@ -134,8 +143,7 @@ def _adjugate_inverse(S, out):
 @numba.njit(cache=True, nogil=True, inline="always")
 def _two_smallest_eigenvalues3(S):
     """The two smallest eigenvalues of a symmetric 3x3 ``S`` (closed form, trigonometric)."""
-    s00, s01, s02 = S[0, 0], 0.5 * (S[0, 1] + S[1, 0]), 0.5 * (S[0, 2] + S[2, 0])
-    s11, s12, s22 = S[1, 1], 0.5 * (S[1, 2] + S[2, 1]), S[2, 2]
+    s00, s01, s02, s11, s12, s22 = _symmetric3(S)
     off = s01 * s01 + s02 * s02 + s12 * s12
     mean = (s00 + s11 + s22) / 3.0
     d0, d1, d2 = s00 - mean, s11 - mean, s22 - mean
@@ -159,9 +167,10 @@ def _eigenvector3(S, value):
     The cross product of two rows of ``S - value I`` (both orthogonal to it), the largest of
     the three pairs.
     """
-    r0 = (S[0, 0] - value, 0.5 * (S[0, 1] + S[1, 0]), 0.5 * (S[0, 2] + S[2, 0]))
-    r1 = (r0[1], S[1, 1] - value, 0.5 * (S[1, 2] + S[2, 1]))
-    r2 = (r0[2], r1[2], S[2, 2] - value)
+    s00, s01, s02, s11, s12, s22 = _symmetric3(S)
+    r0 = (s00 - value, s01, s02)
+    r1 = (s01, s11 - value, s12)
+    r2 = (s02, s12, s22 - value)
     best, bx, by, bz = -1.0, 0.0, 0.0, 0.0
     for u, v in ((r0, r1), (r0, r2), (r1, r2)):
         cx = u[1] * v[2] - u[2] * v[1]

@@ -134,15 +134,12 @@ class ExactEEDP:
         pin.computeAllTerms(self.model, self.data, q, dq)
         pin.updateFramePlacement(self.model, self.data, self.frame)  # self.position, .rotation
 
-    def classical_acceleration(self) -> np.ndarray:
-        r""":math:`h = \dot J \dot q` (6,) at the state of the last :meth:`rigid_body`, eq. (22)."""
-        return pin.getFrameClassicalAcceleration(self.model, self.data, self.frame, _LWA).vector
-
     def kinematics(self, q: np.ndarray, dq: np.ndarray) -> None:
         """Run the rigid-body computations at ``(q, dq)``: A, b - g, g, J, h and the tool pose."""
         self.rigid_body(q, dq)
         self.J[:] = pin.getFrameJacobian(self.model, self.data, self.frame, _LWA)
-        self.h[:] = self.classical_acceleration()
+        self.h[:] = pin.getFrameClassicalAcceleration(  # eq. (22): h = J-dot q-dot
+            self.model, self.data, self.frame, _LWA).vector
 
     def update(self, q: np.ndarray, dq: np.ndarray, m: int = 6) -> None:
         """Compute the EEDPs at ``(q, dq)`` for the first ``m`` task coordinates (6 or 3).

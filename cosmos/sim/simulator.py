@@ -16,6 +16,8 @@ Simulated time advances only with :meth:`step`; it has no relation to wall time.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
@@ -66,6 +68,7 @@ class Simulator:
         self._state[2], self._state[3] = self.robot.lower, self.robot.upper
         self._arrays = (self.model, self.data, self.q, self.dq, self._state)
         self._commanded: np.ndarray | None = None  # the torque array last checked
+        self._saturate: Any = None  # the saturation compiled for it
         self.tau = np.zeros(n)
         self.force = np.zeros(3)
         self._tau_total = np.zeros(n)
@@ -155,7 +158,7 @@ class Simulator:
 
     def _step_with_forces(self) -> None:
         """One servo period with an external force or friction added to the saturated torque."""
-        model, data, q, dq, state = self.model, self.data, self.q, self.dq, self._state
+        model, data, q, dq, state = self._arrays
         applied = self._tau_total
         for _ in self._substeps:
             applied[:] = self.tau
