@@ -2,7 +2,8 @@
 # Sets everything up and runs the whole check: Debian's chromium for the 3D view's browser
 # tests if it is missing (apt-get; pip cannot bring it), the package and its test tools
 # (scripts/setup.sh test), then ruff (lint and docstrings), mypy (types) and the test suite
-# against the installed package. Arguments go to pytest.
+# against the installed package, on every processor (pytest-xdist; each test module stays on
+# one worker, so its module fixtures are made once). Arguments go to pytest.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 if ! command -v chromium >/dev/null; then
@@ -14,4 +15,4 @@ fi
 scripts/setup.sh test
 .venv/bin/ruff check cosmos tests bench
 .venv/bin/mypy
-.venv/bin/pytest "$@"
+.venv/bin/pytest -n auto --dist loadscope "$@"

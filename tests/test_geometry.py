@@ -83,6 +83,23 @@ def test_nearest_point_of_a_segment_is_the_true_minimum():
             assert 0.0 <= s <= 1.0
 
 
+def box_distances(row, points):
+    """Signed distances (k,) [m] of ``points`` (k, 3) to a box row, from the box's definition
+    (outside: the length of the excess over the half sizes; inside: minus the least depth)."""
+    local = np.abs((points - row[shapes.ORIGIN]) @ R_BOX) - row[shapes.HALF]
+    outside = np.linalg.norm(np.maximum(local, 0.0), axis=1)
+    return np.where(outside > 0.0, outside, np.max(local, axis=1))
+
+
+def test_the_box_distance_of_the_test_is_the_kernel_s():
+    rng = np.random.default_rng(12)
+    row = OBSTACLES["box"]
+    points = row[shapes.ORIGIN] + rng.uniform(-0.15, 0.15, (200, 3))
+    expected = [G.signed_distance(row, p)[0] for p in points]
+    assert np.allclose(box_distances(row, points), expected, atol=1e-12)
+    assert 20 < np.count_nonzero(np.array(expected) < 0) < 180
+
+
 def test_a_segment_nearest_to_a_box_is_found_exactly():
     """The box's closed form (no search) gives the least distance along the segment."""
     rng = np.random.default_rng(11)
@@ -93,8 +110,7 @@ def test_a_segment_nearest_to_a_box_is_found_exactly():
         if rng.random() < 0.2:
             b[:2] = a[:2]  # parallel to faces: flat pieces of the distance
         d, s = nearest_on_segment(row, a, b, np.zeros(3))
-        ts = np.linspace(0, 1, 20001)
-        dense = [G.signed_distance(row, a + t * (b - a))[0] for t in ts]
+        dense = box_distances(row, a + np.linspace(0, 1, 20001)[:, None] * (b - a))
         if min(dense) <= 0.0:
             met += 1  # it meets the box: the signed search, as before
             assert d == pytest.approx(min(dense), abs=2e-4)

@@ -62,6 +62,12 @@ def pixels_of(band: np.ndarray, colour: tuple[float, float, float]) -> int:
     return int(np.sum(np.all(np.abs(band - colour) < 0.04, axis=-1)))
 
 
+def colours(band: np.ndarray) -> int:
+    """How many distinct colours ``band`` (RGB in [0, 1]) holds, each packed into one integer."""
+    rgb = np.rint(band * 255).astype(np.uint32).reshape(-1, 3)
+    return np.unique((rgb[:, 0] << 16) | (rgb[:, 1] << 8) | rgb[:, 2]).size
+
+
 def check_image(png: Path) -> list[np.ndarray]:
     image = imread(png)
     assert image.ndim == 3 and image.shape[2] in (3, 4)
@@ -71,7 +77,7 @@ def check_image(png: Path) -> list[np.ndarray]:
     for band in bands:
         ink = np.any(band < 0.9, axis=-1).mean()
         assert 0.005 < ink < 0.5  # something drawn, not a filled block
-        assert len(np.unique((band * 255).astype(np.uint8).reshape(-1, 3), axis=0)) > 20
+        assert colours(band) > 20
     return bands
 
 

@@ -153,7 +153,7 @@ def assert_not_blank(png: bytes) -> None:
     r, g, b = pixels[..., 0], pixels[..., 1], pixels[..., 2]
     grey = (abs(r - g) < 20) & (abs(g - b) < 30) & (r > 110)  # the links' colour, lit
     red = (r > 120) & (r > g + 60) & (r > b + 60)  # the post
-    colours = len(np.unique(pixels.reshape(-1, 3), axis=0))
+    colours = np.unique((r << 16) | (g << 8) | b).size
     assert grey.mean() > 0.01, f"the arm is not visible: {grey.mean():.2%} grey pixels"
     assert red.mean() > 0.002, f"the post is not visible: {red.mean():.2%} red pixels"
     assert colours > 500, f"the canvas looks blank: {colours} colours"
