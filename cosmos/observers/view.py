@@ -52,7 +52,6 @@ import subprocess
 import sys
 import tempfile
 import time
-import uuid
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -67,7 +66,11 @@ if TYPE_CHECKING:
 
 #: The length of a PUSH arrow per newton of force [m/N].
 FORCE_SCALE = 0.02
-_ARROW_HEAD = 0.045  # the length of a PUSH arrow's head [m]
+#: The length of the contact force's arrow per newton [m/N] (contact forces run to 50 N).
+CONTACT_SCALE = 0.01
+_ARROW_HEAD = 0.045  # the length of an arrow's head [m]
+#: A plane surface is drawn as a square slab this wide [m] and thick [m], its top on the plane.
+SURFACE_SIDE, SURFACE_THICKNESS = 1.2, 0.005
 #: Frames per simulated second of a recording.
 RECORD_FPS = 30.0
 #: How long the server may take to start [s].
@@ -79,8 +82,12 @@ _TOLERANCE = 1e-5  # a transform changed if an entry moved by more than this [m 
 _ROOT = "/meshcat"
 _ARM, _JOINT, _BASE = 0xD9D6CC, 0xA9ADB3, 0x6E747C
 _OBSTACLE, _SETPOINT, _FORCE, _CONSTRAINT = 0xD9534F, 0x2ECC40, 0xFF2E97, 0x1E90FF
+_SURFACE, _CONTACT = 0xB8A47E, 0xFF9F1C  # a sand-coloured solid; an amber arrow
 
 _SET_OBJECT, _SET_TRANSFORM, _SET_PROPERTY, _DELETE = b"o", b"t", b"p", b"d"
+#: The kind of a record in a batch, by the Meshcat command's type.
+_KINDS = {"set_object": _SET_OBJECT, "set_transform": _SET_TRANSFORM,
+          "set_property": _SET_PROPERTY, "delete": _DELETE, "set_animation": b"a"}
 _POSES = b"A"  # a batch's record of all the arm's poses: set_transform records end to end
 
 Command = tuple[bytes, str, bytes]  # (kind, path, msgpack data of the Meshcat command)
@@ -122,111 +129,54 @@ def exposure_warning(host: str, url: str, *, starts_run: bool) -> str | None:
             f"there can {can}; --host 127.0.0.1 keeps it to this machine")
 
 
-# -- Meshcat commands, encoded ---------------------------------------------------------------
+# -- Meshcat commands, packed -----------------------------------------------------------------
 
 
-def _packb(obj: Any) -> bytes:
-    import umsgpack
+def _at(path: str) -> Any:
+    """Meshcat's path object for ``path`` (``/meshcat/arm/hand``)."""
+    from meshcat.path import Path as MeshcatPath
 
-    return bytes(umsgpack.packb(obj, force_float_precision="single"))
-
-
-def _object(geometry: dict, color: int, opacity: float = 1.0) -> dict:
-    """A three.js mesh (its JSON, as Meshcat's ``set_object`` takes it): a Phong material."""
-    material = {"type": "MeshPhongMaterial", "color": color, "reflectivity": 0.5, "side": 2,
-                "transparent": opacity < 1.0, "opacity": opacity, "depthWrite": opacity == 1.0}
-    return _three("Mesh", geometry, material)
+    return MeshcatPath().append(path)
 
 
-def _three(kind: str, geometry: dict, material: dict) -> dict:
-    """A three.js object of ``kind`` with one geometry and one material (their JSON)."""
-    geometry = {"uuid": str(uuid.uuid4()), **geometry}
-    material = {"uuid": str(uuid.uuid4()), **material}
-    return {"metadata": {"version": 4.5, "type": "Object"},
-            "geometries": [geometry], "materials": [material],
-            "object": {"uuid": str(uuid.uuid4()), "type": kind, "geometry": geometry["uuid"],
-                       "material": material["uuid"], "matrix": np.eye(4).ravel().tolist()}}
+def _command(command: Any) -> Command:
+    """A Meshcat command (:mod:`meshcat.commands`), packed, with its kind and path.
+
+    It is packed as Meshcat's ``Visualizer`` sends it: ``umsgpack.packb(command.lower())``.
+    """
+    return _pack(command.lower())
 
 
-def _cylinder(height: float, radius: float, top: float | None = None) -> dict:
-    """A cylinder along y, centred (three.js'); ``top``: another radius at +y (0: a cone)."""
-    return {"type": "CylinderGeometry", "height": height, "radiusBottom": radius,
-            "radiusTop": radius if top is None else top, "radialSegments": 40}
+def _pack(data: dict, precision: str = "double") -> Command:
+    """A lowered Meshcat command, packed.
 
-
-def _sphere(radius: float) -> dict:
-    return {"type": "SphereGeometry", "radius": radius, "widthSegments": 32,
-            "heightSegments": 20}
-
-
-def _box(size: Any) -> dict:
-    width, height, depth = (float(x) for x in size)
-    return {"type": "BoxGeometry", "width": width, "height": height, "depth": depth}
-
-
-def _array(values: np.ndarray) -> dict:
-    """A typed array of a three.js buffer geometry (float32 or uint32), rows of items."""
-    import umsgpack
-
-    name, code = {"float32": ("Float32Array", 0x17), "uint32": ("Uint32Array", 0x16)}[
-        values.dtype.name]  # Meshcat's msgpack extension types
-    return {"itemSize": values.shape[1], "type": name, "normalized": False,
-            "array": umsgpack.Ext(code, np.ascontiguousarray(values).tobytes())}
-
-
-def _buffer(points: np.ndarray, faces: np.ndarray | None = None,
-            colors: np.ndarray | None = None) -> dict:
-    """A three.js buffer geometry: points (n, 3) [m], triangles (m, 3), colours (n, 3)."""
-    attributes = {"position": _array(np.asarray(points, dtype=np.float32))}
-    if colors is not None:
-        attributes["color"] = _array(np.asarray(colors, dtype=np.float32))
-    data: dict[str, Any] = {"attributes": attributes}
-    if faces is not None:
-        data["index"] = _array(np.asarray(faces, dtype=np.uint32).reshape(-1, 1))
-    return {"type": "BufferGeometry", "data": data}
-
-
-def _lines(points: np.ndarray, colors: np.ndarray) -> dict:
-    """Line segments between points (2k, 3) [m], coloured (2k, 3) per point."""
-    return _three("LineSegments", _buffer(points, colors=colors),
-                  {"type": "LineBasicMaterial", "vertexColors": 2})
-
-
-def _set_object(path: str, obj: dict) -> Command:
-    return _SET_OBJECT, path, _packb({"type": "set_object", "path": path, "object": obj})
-
-
-def _set_transform(path: str, matrix: np.ndarray) -> Command:
-    values = np.empty(16, dtype=_TAGGED)
-    values["tag"] = 0xCB
-    values["value"] = np.asarray(matrix, dtype=float).T.reshape(16)  # column by column
-    return _SET_TRANSFORM, path, _transform_head(path) + values.tobytes()
-
-
-#: A float64 as msgpack writes it: the 0xcb tag, then the big-endian value.
-_TAGGED = np.dtype([("tag", "u1"), ("value", ">f8")])
-
-
-@functools.lru_cache(maxsize=256)
-def _transform_head(path: str) -> bytes:
-    """The part of a ``set_transform`` command that depends only on its path.
-
-    That is the msgpack of ``{"type": "set_transform", "path": path, "matrix": [16 floats]}``
-    up to the floats.
+    Args:
+        data: the command's ``lower()``.
+        precision: of its floats, ``double`` (Meshcat's) or ``single`` (half a recording's
+            animation).
     """
     import umsgpack
 
-    head = umsgpack.packb({"type": "set_transform", "path": path})
-    return b"\x83" + head[1:] + umsgpack.packb("matrix") + b"\xdc\x00\x10"
+    packed = umsgpack.packb(data, force_float_precision=precision)
+    return _KINDS[data["type"]], data["path"], bytes(packed)
 
 
-def _set_property(path: str, name: str, value: Any) -> Command:
-    return _SET_PROPERTY, path, _packb({"type": "set_property", "path": path,
-                                        "property": name, "value": value})
+def _placed(path: str, obj: Any, matrix: np.ndarray) -> list[Command]:
+    """The commands that create ``obj`` (a Meshcat object) at ``path``, placed at ``matrix``."""
+    from meshcat.commands import SetObject, SetTransform
+
+    return [_command(SetObject(obj, path=_at(path))), _command(SetTransform(matrix, _at(path)))]
 
 
-def _delete(path: str) -> Command:
-    return _DELETE, path, _packb({"type": "delete", "path": path})
+def _solid(geometry: Any, color: int, opacity: float = 1.0) -> Any:
+    """A Meshcat mesh of ``geometry`` in a Phong material.
+
+    A translucent one (``opacity`` < 1) writes no depth, so that what is behind it still shows.
+    """
+    from meshcat.geometry import Mesh, MeshPhongMaterial
+
+    return Mesh(geometry, MeshPhongMaterial(color=color, opacity=opacity,
+                                            depthWrite=opacity == 1.0))
 
 
 def _record(command: Command) -> bytes:
@@ -250,19 +200,30 @@ def _records(blob: bytes) -> list[Command]:
     return commands
 
 
+#: The tail of a packed ``SetTransform``: its matrix's 16 values, each a msgpack float64 (the
+#: 0xcb tag, then 8 big-endian bytes), column by column.
+_MATRIX_BYTES = 16 * 9
+
+
 def _transform_heads(paths: list[str]) -> tuple[np.ndarray, np.ndarray]:
     """The constant part of each path's ``set_transform`` record, before the matrix's values.
 
-    A record is the batch framing, the head of :func:`_transform_head`, then the 16 values,
-    each a 0xcb tag and a big-endian float64, column by column. Returns the heads end to end,
-    and where each starts (one more entry: the end).
+    A record is the batch framing, then Meshcat's packed ``SetTransform(matrix, path)``; all of
+    it but the matrix's values depends on the path only, so it is packed once here (from
+    Meshcat's own command, with the identity), and the compiled ``encode`` writes the values
+    after it at every frame. Returns the heads end to end, and where each starts (one more
+    entry: the end).
     """
+    from meshcat.commands import SetTransform
+
     heads = []
     for path in paths:
-        data_head = _transform_head(path)
+        kind, _, data = _command(SetTransform(np.eye(4), _at(path)))
+        if data[-_MATRIX_BYTES::9] != b"\xcb" * 16:  # not float64 values: a new umsgpack
+            raise ViewError("umsgpack no longer packs Meshcat's matrices as float64")
         encoded = path.encode()
-        heads.append(_SET_TRANSFORM + struct.pack(">H", len(encoded)) + encoded
-                     + struct.pack(">I", len(data_head) + 16 * 9) + data_head)
+        heads.append(kind + struct.pack(">H", len(encoded)) + encoded
+                     + struct.pack(">I", len(data)) + data[:-_MATRIX_BYTES])
     offsets = np.cumsum([0] + [len(h) for h in heads])
     return np.frombuffer(b"".join(heads), dtype=np.uint8).copy(), offsets
 
@@ -310,10 +271,16 @@ def _kernels() -> Any:
             matrices[triad + 1, r, 3] = target[r]
 
     @numba.njit(cache=True, nogil=True)
-    def arrow(force, tip, scale, head, matrices, shaft_slot, head_slot):
-        """The PUSH arrow's two parts: the head's apex on ``tip``, ``scale`` [m/N] long."""
+    def arrow(force, point, scale, head, from_point, matrices, shaft_slot, head_slot):
+        """An arrow's two parts, along ``force`` and ``scale`` [m/N] long.
+
+        Its head's apex is on ``point`` (a PUSH, pressing on the tool), or with
+        ``from_point`` its tail is (the contact force: the surface pushing the tool away).
+        """
         magnitude = math.sqrt(force[0] ** 2 + force[1] ** 2 + force[2] ** 2)
         u0, u1, u2 = force[0] / magnitude, force[1] / magnitude, force[2] / magnitude
+        reach = magnitude * scale if from_point else 0.0
+        tip = (point[0] + u0 * reach, point[1] + u1 * reach, point[2] + u2 * reach)
         h0, h2 = (0.0, 1.0) if abs(u2) < 0.9 else (1.0, 0.0)  # a helper not along u
         a0, a1, a2 = -h2 * u1, h2 * u0 - h0 * u2, h0 * u1  # (h0, 0, h2) x u
         norm = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
@@ -409,13 +376,10 @@ def _pose(rotation: np.ndarray | None = None, position: Any = (0.0, 0.0, 0.0)) -
     return matrix
 
 
-def _cone(height: float, radius: float) -> dict:
-    """A solid cone along y, apex up, centred (a cylinder with a top radius of 0)."""
-    return _cylinder(height, radius, top=0.0)
+def _ring(radius: float, tube: float, segments: int = 96, sides: int = 10) -> Any:
+    """A torus in the x-y plane, centred, as Meshcat's triangle mesh (it has no torus)."""
+    from meshcat.geometry import TriangularMeshGeometry
 
-
-def _ring(radius: float, tube: float, segments: int = 96, sides: int = 10) -> dict:
-    """A torus in the x-y plane, centred, as a triangle mesh (three.js' JSON has no torus)."""
     u = np.linspace(0.0, 2 * np.pi, segments, endpoint=False)[:, None]
     v = np.linspace(0.0, 2 * np.pi, sides, endpoint=False)[None, :]
     r = radius + tube * np.cos(v)
@@ -426,29 +390,24 @@ def _ring(radius: float, tube: float, segments: int = 96, sides: int = 10) -> di
     c, d = ((i + 1) % segments) * sides + (j + 1) % sides, i * sides + (j + 1) % sides
     faces = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3),
                             np.stack([a, c, d], -1).reshape(-1, 3)])
-    return _buffer(points.reshape(-1, 3), faces)
+    return TriangularMeshGeometry(points.reshape(-1, 3), faces)
 
 
-def _triad(length: float) -> dict:
-    """The tool frame's axes: x red, y green, z blue, ``length`` [m] long."""
-    points = np.zeros((6, 3))
-    points[[1, 3, 5], [0, 1, 2]] = length
-    colors = np.array([[1, 0, 0], [1, 0.6, 0], [0, 1, 0], [0.6, 1, 0], [0, 0, 1], [0, 0.6, 1]])
-    return _lines(points, colors)
+def _floor(half: float = 1.2, step: float = 0.2) -> Any:
+    """A grid of grey lines on the floor, ``half`` [m] each way from the base, every ``step``."""
+    from meshcat.geometry import LineBasicMaterial, LineSegments, PointsGeometry
 
-
-def _floor(half: float = 1.2, step: float = 0.2) -> dict:
-    """A grid of lines on the floor, ``half`` [m] each way from the base, every ``step`` [m]."""
     ticks = np.arange(-half, half + step / 2, step)
     ends = np.array([[-half, half]] * len(ticks))
     along_x = np.stack([ends, np.stack([ticks, ticks], 1)], -1).reshape(-1, 2)
     points = np.vstack([along_x, along_x[:, ::-1]])
     points = np.hstack([points, np.zeros((len(points), 1))])
-    return _lines(points, np.full_like(points, 0.35))
+    return LineSegments(PointsGeometry(points.T, color=np.full_like(points.T, 0.35)),
+                        LineBasicMaterial(vertexColors=True))
 
 
 class _Item:
-    """A drawn thing that comes and goes: an obstacle or a compliance constraint.
+    """A drawn thing that comes and goes: an obstacle, a surface or a compliance constraint.
 
     Attributes:
         path: its Meshcat path (a group; the shapes are its children).
@@ -474,7 +433,9 @@ class _Item:
 
     def record(self) -> bytes:
         """Its pose as a ``set_transform`` record of a batch."""
-        return _record(_set_transform(self.path, self.matrix))
+        from meshcat.commands import SetTransform
+
+        return _record(_command(SetTransform(self.matrix, _at(self.path))))
 
 
 #: The columns of an obstacle row that say where it is and how it moves, not what it is.
@@ -498,57 +459,72 @@ def _obstacle_matrix(row: np.ndarray) -> np.ndarray:
     return _pose(None, origin)
 
 
-def _obstacle(path: str, row: np.ndarray) -> _Item:
-    """An obstacle's body and its margin's translucent shell, from its row."""
-    kind, margin = int(row[S.KIND]), float(row[S.MARGIN])
-    radius, length = float(row[S.RADIUS]), float(row[S.LENGTH])
+def _shape(row: np.ndarray, grow: float = 0.0, side: float = 2.0,
+           thickness: float = 0.02) -> tuple[Any, np.ndarray]:
+    """The solid of an obstacle's or a surface's row, grown by ``grow`` [m] (a margin's shell).
+
+    Returns Meshcat's geometry and its pose in the group's frame (:func:`_obstacle_matrix`):
+    a cylinder stands on its base, a cone hangs from its apex (a grown cone's apex lies
+    ``grow / sin(angle)`` behind), a plane is the half-space behind it as a square slab
+    ``side`` [m] wide and ``thickness`` [m] thick, its top face on the plane (grown: the
+    layer ``grow`` thick above it).
+    """
+    from meshcat.geometry import Box, Cylinder, Sphere
+
+    kind, radius, length = int(row[S.KIND]), float(row[S.RADIUS]), float(row[S.LENGTH])
     offset = np.zeros(3)
     if kind == S.SPHERE:
-        body, shell = _sphere(radius), _sphere(radius + margin)
-        shell_offset = offset
+        geometry = Sphere(radius + grow)
     elif kind == S.CYLINDER:
-        body = _cylinder(length, radius)
-        shell = _cylinder(length + 2 * margin, radius + margin)
-        offset = shell_offset = np.array([0.0, length / 2, 0.0])
+        geometry = Cylinder(length + 2 * grow, radius + grow)
+        offset[1] = length / 2
     elif kind == S.BOX:
-        size = 2 * row[S.HALF]
-        body, shell = _box(size), _box(size + 2 * margin)
-        shell_offset = offset
-    elif kind == S.CONE:  # apex at the group's origin, the base at -length along y
-        slope = np.tan(row[S.ANGLE])
-        body = _cone(length, length * slope)
-        offset = np.array([0.0, -length / 2, 0.0])
-        behind = margin / np.sin(row[S.ANGLE])  # the shell's apex, behind the cone's
-        height = length + margin + behind
-        shell = _cone(height, height * slope)
-        shell_offset = np.array([0.0, behind - height / 2, 0.0])
-    else:  # a plane: the half-space behind it, as a slab, and the margin above it
-        side = 2.0
-        body, shell = _box([side, side, 0.02]), _box([side, side, margin])
-        offset, shell_offset = np.array([0.0, 0.0, -0.01]), np.array([0.0, 0.0, margin / 2])
-    commands = [
-        _set_object(f"{path}/body", _object(body, _OBSTACLE)),
-        _set_transform(f"{path}/body", _pose(None, offset)),
-        _set_object(f"{path}/margin", _object(shell, _OBSTACLE, 0.18)),
-        _set_transform(f"{path}/margin", _pose(None, shell_offset)),
-    ]
+        geometry = Box((2 * row[S.HALF] + 2 * grow).tolist())
+    elif kind == S.CONE:
+        slope, behind = math.tan(row[S.ANGLE]), grow / math.sin(row[S.ANGLE])
+        height = length + grow + behind
+        geometry = Cylinder(height, radiusTop=0.0, radiusBottom=height * slope)
+        offset[1] = behind - height / 2
+    elif grow:
+        geometry, offset[2] = Box([side, side, grow]), grow / 2
+    else:
+        geometry, offset[2] = Box([side, side, thickness]), -thickness / 2
+    return geometry, _pose(None, offset)
+
+
+def _obstacle(path: str, row: np.ndarray) -> _Item:
+    """An obstacle's body and its margin's translucent shell, from its row."""
+    body, at = _shape(row)
+    shell, shell_at = _shape(row, grow=float(row[S.MARGIN]))
+    commands = (_placed(f"{path}/body", _solid(body, _OBSTACLE), at)
+                + _placed(f"{path}/margin", _solid(shell, _OBSTACLE, 0.18), shell_at))
     return _Item(path, commands, _obstacle_matrix(row))
+
+
+def _surface(path: str, row: np.ndarray) -> _Item:
+    """A contact surface, solid (opaque), from its row; a plane as a thin square slab."""
+    body, at = _shape(row, side=SURFACE_SIDE, thickness=SURFACE_THICKNESS)
+    return _Item(path, _placed(f"{path}/body", _solid(body, _SURFACE), at),
+                 _obstacle_matrix(row))
 
 
 def _constraint(path: str, row: np.ndarray) -> _Item:
     """A compliance constraint's shape, translucent, from its row."""
+    from meshcat.commands import SetObject
+    from meshcat.geometry import Box, Cylinder, Sphere
+
     kind, point, direction, radius = int(row[0]), row[1:4], row[4:7], float(row[7])
     if kind == S.LINE:
-        shape, matrix = _cylinder(2.0, 0.004), _pose(_basis(direction, 1), point)
+        shape, matrix = Cylinder(2.0, 0.004), _pose(_basis(direction, 1), point)
     elif kind == S.PLANE_CONSTRAINT:
-        shape, matrix = _box([0.6, 0.6, 0.002]), _pose(_basis(direction, 2), point)
+        shape, matrix = Box([0.6, 0.6, 0.002]), _pose(_basis(direction, 2), point)
     elif kind == S.CIRCLE:
         shape, matrix = _ring(radius, 0.005), _pose(_basis(direction, 2), point)
     else:
-        shape, matrix = _sphere(radius), _pose(None, point)
+        shape, matrix = Sphere(radius), _pose(None, point)
     opacity = 0.3 if kind in (S.PLANE_CONSTRAINT, S.SPHERE_CONSTRAINT) else 0.7
-    return _Item(path, [_set_object(f"{path}/shape", _object(shape, _CONSTRAINT, opacity))],
-                 matrix)
+    solid = _solid(shape, _CONSTRAINT, opacity)
+    return _Item(path, [_command(SetObject(solid, path=_at(f"{path}/shape")))], matrix)
 
 
 # -- the consumers of frames: the live page and the recording --------------------------------
@@ -640,10 +616,14 @@ class _Live(_Channel):
         self.batch += [_record(c) for c in item.commands]
 
     def remove(self, path: str) -> None:
-        self.batch.append(_record(_delete(path)))
+        from meshcat.commands import Delete
+
+        self.batch.append(_record(_command(Delete(_at(path)))))
 
     def visible(self, path: str, visible: bool) -> None:
-        self.batch.append(_record(_set_property(path, "visible", visible)))
+        from meshcat.commands import SetProperty
+
+        self.batch.append(_record(_command(SetProperty("visible", visible, _at(path)))))
 
     def move_item(self, item: _Item) -> None:
         self.batch.append(item.record())
@@ -724,15 +704,24 @@ class _Recording(_Channel):
         return tracks
 
     def animation(self) -> Command:
-        """The ``set_animation`` command of the whole run (times from 0 [s])."""
+        """The ``set_animation`` command of the whole run (times from 0 [s]), in float32.
+
+        Meshcat's :mod:`meshcat.animation` holds the tracks; they are filled here, not by its
+        ``at_frame(...).set_transform`` (which inserts one frame at a time and drops the
+        scale that the links' unit cylinders need), with the key frames of :meth:`tracks`
+        and every frame's quaternion from one vectorised call. Times are in seconds (clips at
+        1 frame per second); the animation plays once and stays at its end.
+        """
+        from meshcat.animation import Animation, AnimationClip, AnimationTrack
+        from meshcat.commands import SetAnimation
         from scipy.spatial.transform import Rotation
 
         times = np.asarray(self.times) - (self.times[0] if self.times else 0.0)
         end = len(times) - 1
         tracks = self.tracks()
-        animations = []
+        clips = {}
         for path in sorted(set(tracks) | set(self.shows)):
-            clip = []
+            clip = AnimationClip(fps=1)
             keys = tracks.get(path, [])
             if keys:
                 if keys[-1][0] < end:
@@ -747,20 +736,16 @@ class _Recording(_Channel):
                 if np.abs(scale - 1.0).max() > 1e-4:
                     values.append(("scale", "vector3", scale))
                 for name, kind, value in values:
-                    clip.append({"name": "." + name, "type": kind, "keys": [
-                        {"time": when, "value": v}
-                        for when, v in zip(at, value.tolist(), strict=True)]})
+                    clip.tracks[name] = AnimationTrack(name, kind, at, value.tolist())
             shows = self.shows.get(path, [])
             if shows:
-                clip.append({"name": ".visible", "type": "boolean", "keys": [
-                    {"time": float(times[frame]), "value": flag} for frame, flag in shows]
-                    + [{"time": float(times[end]), "value": shows[-1][1]}]})
-            animations.append({"path": path, "clip": {"fps": 1, "name": "default",
-                                                      "tracks": clip}})
-        options = {"play": True, "repetitions": 1, "loopMode": 2200,  # THREE.LoopOnce
-                   "clampWhenFinished": True}
-        return b"a", "", _packb({"type": "set_animation", "path": "",
-                                 "animations": animations, "options": options})
+                clip.tracks["visible"] = AnimationTrack(
+                    "visible", "boolean", [float(times[frame]) for frame, _ in shows]
+                    + [float(times[end])], [flag for _, flag in shows] + [shows[-1][1]])
+            clips[_at(path)] = clip
+        data = SetAnimation(Animation(clips), play=True, repetitions=1).lower()
+        data["options"].update(loopMode=2200, clampWhenFinished=True)  # THREE.LoopOnce
+        return _pack(data, precision="single")
 
     def html(self) -> str:
         """The recording as one HTML page: Meshcat's viewer, the scene and the animation."""
@@ -1023,7 +1008,9 @@ class View:
                 raise ViewError(f"cannot write '{record}': {error.strerror or error}") from None
         self._setup_arm(robot)
         self._setpoint_path, self._force_path = f"{_ROOT}/setpoint", f"{_ROOT}/force"
-        self._shown = {self._setpoint_path: False, self._force_path: False}
+        self._contact_path = f"{_ROOT}/contact"
+        self._shown = {self._setpoint_path: False, self._force_path: False,
+                       self._contact_path: False}
         self._kernels = _kernels()
         self._items: list[_Item] = []
         self._version = 0
@@ -1034,6 +1021,8 @@ class View:
         self._counts: dict[str, int] = {}
         self._constraint_row = np.zeros(S.CONSTRAINT_ROW)
         self._constraint: _Item | None = None
+        self._surfaces: dict[str, _Item] = {}
+        self._surface_rows: dict[str, np.ndarray] = {}
         self._model: Any = None
         self._loop: ServoLoop | None = None
         self._ticks = 0
@@ -1064,6 +1053,9 @@ class View:
 
     def _setup_arm(self, robot: Robot) -> None:
         """The arm's solids: a cylinder per capsule, a sphere per joint, the tool's triad."""
+        from meshcat.commands import SetObject, SetProperty
+        from meshcat.geometry import Cylinder, Sphere, triad
+
         capsules = robot.spec.capsules
         frames: list[str] = []
         for capsule in capsules:
@@ -1077,28 +1069,28 @@ class View:
         arm = f"{_ROOT}/arm"
         self._paths = [f"{arm}/{c.name}" for c in capsules] + [f"{arm}/joint_{n}" for n in joints]
         self._paths += [f"{arm}/tool_frame", f"{_ROOT}/setpoint", f"{_ROOT}/force/shaft",
-                        f"{_ROOT}/force/head"]
+                        f"{_ROOT}/force/head", f"{_ROOT}/contact/shaft", f"{_ROOT}/contact/head"]
         n_caps, n_joints = len(capsules), len(joints)
         self._triad = n_caps + n_joints
         self._setpoint, self._shaft, self._head = self._triad + 1, self._triad + 2, self._triad + 3
+        self._contact_shaft, self._contact_head = self._triad + 4, self._triad + 5
         self._matrices = np.tile(np.eye(4), (len(self._paths), 1, 1))
-        static: list[Command] = [_set_property("/Grid", "visible", False),
-                                 _set_object(f"{_ROOT}/floor", _floor())]
-        for capsule, path in zip(capsules, self._paths, strict=False):
-            color = _BASE if not capsule.protected else _ARM
-            static.append(_set_object(path, _object(_cylinder(1.0, capsule.radius), color)))
-        for radius, path in zip(joint_radii, self._paths[n_caps:], strict=False):
-            static.append(_set_object(path, _object(_sphere(radius), _JOINT)))
-        static.append(_set_object(f"{arm}/base", _object(_cylinder(0.03, 0.16), _BASE)))
-        static.append(_set_transform(f"{arm}/base", _pose(_basis(np.array([0, 0, 1.0]), 1),
-                                                          (0.0, 0.0, 0.015))))
-        static.append(_set_object(self._paths[self._triad], _triad(0.08)))
-        static.append(_set_object(self._paths[self._setpoint],
-                                  _object(_sphere(0.015), _SETPOINT, 0.8)))
-        static.append(_set_object(self._paths[self._shaft], _object(_cylinder(1.0, 0.007),
-                                                                    _FORCE)))
-        static.append(_set_object(self._paths[self._head],
-                                  _object(_cone(_ARROW_HEAD, 0.018), _FORCE)))
+        objects = [(f"{_ROOT}/floor", _floor()), (self._paths[self._triad], triad(0.08)),
+                   (self._paths[self._setpoint], _solid(Sphere(0.015), _SETPOINT, 0.8))]
+        objects += [(path, _solid(Cylinder(1.0, capsule.radius),
+                                  _ARM if capsule.protected else _BASE))
+                    for capsule, path in zip(capsules, self._paths, strict=False)]
+        objects += [(path, _solid(Sphere(radius), _JOINT))
+                    for radius, path in zip(joint_radii, self._paths[n_caps:], strict=False)]
+        for shaft, head, color in ((self._shaft, self._head, _FORCE),
+                                   (self._contact_shaft, self._contact_head, _CONTACT)):
+            cone = Cylinder(_ARROW_HEAD, radiusTop=0.0, radiusBottom=0.018)  # apex at +y
+            objects += [(self._paths[shaft], _solid(Cylinder(1.0, 0.007), color)),
+                        (self._paths[head], _solid(cone, color))]
+        static = [_command(SetProperty("visible", False, _at("/Grid")))]
+        static += [_command(SetObject(obj, path=_at(path))) for path, obj in objects]
+        static += _placed(f"{arm}/base", _solid(Cylinder(0.03, 0.16), _BASE),
+                          _pose(_basis(np.array([0, 0, 1.0]), 1), (0.0, 0.0, 0.015)))
         self._static = static
 
     # -- per tick ---------------------------------------------------------------------------
@@ -1136,8 +1128,21 @@ class View:
         pushing = bool(force.any())
         shown[self._force_path] = pushing
         if pushing:
-            arrow(force, self._tool_position, FORCE_SCALE, _ARROW_HEAD, matrices, self._shaft,
-                  self._head)
+            arrow(force, self._tool_position, FORCE_SCALE, _ARROW_HEAD, False, matrices,
+                  self._shaft, self._head)
+        # the simulator's surfaces {name: obstacle-style row} and the force they exert on the
+        # tool (3,) [N], base frame: read where the simulator keeps them
+        surfaces = getattr(loop.arm, "surfaces", None) or {}
+        contact = getattr(loop.arm, "contact_force", None)
+        touching = contact is not None and bool(np.any(contact))
+        shown[self._contact_path] = touching
+        if touching:
+            arrow(contact, self._tool_position, CONTACT_SCALE, _ARROW_HEAD, True, matrices,
+                  self._contact_shaft, self._contact_head)
+        if surfaces.keys() != self._surface_rows.keys() or any(
+                not np.array_equal(row, self._surface_rows[name])
+                for name, row in surfaces.items()):
+            self._sync_surfaces(surfaces)
         obstacles = controller.obstacles
         rows = obstacles.rows[:obstacles.count]
         if obstacles.names != self._names or not same(rows, self._rows):
@@ -1190,6 +1195,17 @@ class View:
         self._rows = rows.copy()
         self._changed()
 
+    def _sync_surfaces(self, surfaces: dict[str, np.ndarray]) -> None:
+        """Follow the simulator's surfaces: new ones, removed ones, changed ones (made anew)."""
+        kept = {}
+        for name, row in surfaces.items():
+            old = self._surface_rows.get(name)
+            kept[name] = (self._surfaces[name] if old is not None and np.array_equal(row, old)
+                          else _surface(self._new_path("surfaces", name), np.asarray(row)))
+        self._surfaces = kept
+        self._surface_rows = {name: np.array(row, dtype=float) for name, row in surfaces.items()}
+        self._changed()
+
     def _sync_constraint(self, row: np.ndarray) -> None:
         self._constraint_row = row.copy()
         self._constraint = (None if row[0] == 0 else
@@ -1203,7 +1219,7 @@ class View:
         return f"{_ROOT}/{key}" + (f"_{count}" if count > 1 else "")
 
     def _changed(self) -> None:
-        self._items = list(self._obstacles.values())
+        self._items = [*self._obstacles.values(), *self._surfaces.values()]
         if self._constraint is not None:
             self._items.append(self._constraint)
         self._version += 1
@@ -1357,7 +1373,7 @@ def _serve(host: str, port: int | None) -> int:
                 for data in (node["object"], *node["properties"].values(), node["transform"]):
                     if data is not None:
                         self.write_message(data, binary=True)
-            self.write_message(_packb({"type": "cosmos_drawn?"}), binary=True)
+            self.write_message(umsgpack.packb({"type": "cosmos_drawn?"}), binary=True)
             sockets.add(self)
 
         def on_message(self, message: str | bytes) -> None:
