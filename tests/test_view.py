@@ -24,10 +24,12 @@ import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 import umsgpack
+from conftest import pose_of
 from PIL import Image
 
 from cosmos.observers.view import View, ViewError, exposure_warning
@@ -227,13 +229,17 @@ def test_recording_replays_from_disk(browser, tmp_path: Path) -> None:
     page.close()
 
 
-def animation_of(html: Path) -> list[dict]:
-    """The decoded ``set_animation`` command of a recording."""
+def commands_of(html: Path) -> list[dict]:
+    """The decoded Meshcat commands of a recording, in order."""
     text = html.read_text(encoding="utf-8")
     listing = text[text.rindex("for (const text of [") :].split("]) {")[0]
     blobs = re.findall(r'"([A-Za-z0-9+/=]+)"', listing)
-    commands = [umsgpack.unpackb(base64.b64decode(blob)) for blob in blobs]
-    return next(c for c in commands if c["type"] == "set_animation")["animations"]
+    return [umsgpack.unpackb(base64.b64decode(blob)) for blob in blobs]
+
+
+def animation_of(html: Path) -> list[dict]:
+    """The decoded ``set_animation`` command of a recording."""
+    return next(c for c in commands_of(html) if c["type"] == "set_animation")["animations"]
 
 
 def test_recording_follows_a_moving_obstacle_and_forget(tmp_path: Path) -> None:
@@ -249,6 +255,195 @@ def test_recording_follows_a_moving_obstacle_and_forget(tmp_path: Path) -> None:
     assert visible[-1][1] is False  # FORGET
     forearm = np.array([k["value"] for k in clips["/meshcat/arm/forearm"][".position"]])
     assert np.ptp(forearm, axis=0).max() > 0.05  # it gave way
+
+
+# -- surfaces and the contact force -------------------------------------------------------------
+
+
+def contact_loop(robot) -> SimpleNamespace:
+    """A servo loop as the view reads it, whose arm carries three surfaces and a contact force.
+
+    As the simulator will: ``arm.surfaces`` maps a name to an obstacle-style row, and
+    ``arm.contact_force`` is the force the surfaces exert on the tool (3,) [N], base frame.
+    """
+    from cosmos.control import OperationalSpaceController, TaskMode
+    from cosmos.control import shapes as S
+
+    turn = np.radians(30.0)
+    about_z = np.array([[np.cos(turn), -np.sin(turn), 0], [np.sin(turn), np.cos(turn), 0],
+                        [0, 0, 1]])
+    surfaces = {"table": S.obstacle_row("plane", (0, 0, 0.3), axis=(0, 0, 1)),
+                "block": S.obstacle_row("box", (0.6, -0.2, 0.1), size=(0.2, 0.2, 0.2),
+                                        rotation=about_z),
+                "ball": S.obstacle_row("sphere", (0.5, 0.2, 0.4), radius=0.05)}
+    arm = SimpleNamespace(q=robot.posture("home"), force=np.zeros(3), surfaces=surfaces,
+                          contact_force=np.array([0.0, 0.0, 15.0]))
+    return SimpleNamespace(controller=OperationalSpaceController(robot), arm=arm,
+                           mode=TaskMode.POSE, rate=1000.0, t=0.0)
+
+
+def test_a_recording_draws_the_surfaces_solid_and_the_contact_force_as_an_arrow(
+        robot, tmp_path: Path) -> None:
+    from scipy.spatial.transform import Rotation
+
+    from cosmos.observers.view import CONTACT_SCALE
+
+    loop = contact_loop(robot)
+    tool = pose_of(robot, loop.arm.q)[0]
+    out = tmp_path / "contact.html"
+    view = View(robot, serve=False, record=out, record_fps=1000.0)  # a frame every tick
+    for tick in range(30):
+        loop.t = tick / 1000.0
+        if tick == 10:
+            loop.arm.contact_force = np.array([3.0, 0.0, 4.0])
+        if tick == 20:  # the tool lifts off, and the table is forgotten
+            loop.arm.contact_force = np.zeros(3)
+            loop.arm.surfaces = {k: v for k, v in loop.arm.surfaces.items() if k != "table"}
+        view.on_tick(loop)
+    view.close()
+    commands = commands_of(out)
+    objects = {c["path"]: c["object"] for c in commands if c["type"] == "set_object"}
+    placed = {c["path"]: np.array(c["matrix"]).reshape(4, 4).T for c in commands
+              if c["type"] == "set_transform"}
+    table, block, ball = (objects[f"/meshcat/surfaces/{n}/body"]["geometries"][0]
+                          for n in ("table", "block", "ball"))
+    assert (table["type"], table["width"], table["height"], table["depth"]) == (
+        "BoxGeometry", 1.2, 1.2, 0.005)  # a slab 1.2 m square, 5 mm thick
+    assert placed["/meshcat/surfaces/table/body"][2, 3] == pytest.approx(-0.0025)  # top: 0
+    assert block["type"] == "BoxGeometry"
+    assert [block["width"], block["height"], block["depth"]] == pytest.approx([0.2] * 3)
+    assert (ball["type"], ball["radius"]) == ("SphereGeometry", pytest.approx(0.05))
+    for name in ("table", "block", "ball"):
+        material = objects[f"/meshcat/surfaces/{name}/body"]["materials"][0]
+        assert (material["opacity"], material["transparent"]) == (1.0, False), name
+        red, green = material["color"] >> 16, (material["color"] >> 8) & 0xFF
+        assert red - green < 60, f"{name} looks like an obstacle: {material['color']:06x}"
+
+    clips = {a["path"]: {t["name"]: [(k["time"], k["value"]) for k in t["keys"]]
+                         for t in a["clip"]["tracks"]} for a in animation_of(out)}
+    table_at = clips["/meshcat/surfaces/table"]
+    assert table_at[".position"][0][1][2] == pytest.approx(0.3, abs=1e-6)  # on its plane
+    assert [v for _, v in table_at[".visible"]] == [True, False, False]
+    assert table_at[".visible"][1][0] == pytest.approx(0.020)  # gone when it went
+    assert [v for _, v in clips["/meshcat/surfaces/ball"][".visible"]] == [True, True]
+    block_turn = Rotation.from_quat(clips["/meshcat/surfaces/block"][".quaternion"][0][1])
+    assert np.degrees(block_turn.as_rotvec()) == pytest.approx([0, 0, 30], abs=1e-3)
+    contact = clips["/meshcat/contact"][".visible"]
+    assert [v for _, v in contact] == [True, False, False]  # hidden when the force is 0
+    assert contact[1][0] == pytest.approx(0.020)
+
+    head_length = objects["/meshcat/contact/head"]["geometries"][0]["height"]
+    head, shaft = clips["/meshcat/contact/head"], clips["/meshcat/contact/shaft"]
+    for t, force in ((0.0, np.array([0.0, 0.0, 15.0])), (0.010, np.array([3.0, 0.0, 4.0]))):
+        def at(track: list, t: float = t) -> np.ndarray:
+            return np.array(next(v for when, v in track if when == pytest.approx(t)))
+
+        along = force / np.linalg.norm(force)
+        for part in (head, shaft):  # both point along the force
+            y = Rotation.from_quat(at(part[".quaternion"])).as_matrix()[:, 1]
+            assert y == pytest.approx(along, abs=1e-5)
+        apex = at(head[".position"]) + along * head_length / 2
+        assert apex - tool == pytest.approx(force * CONTACT_SCALE, abs=1e-5)  # 1 cm per N
+        tail = at(shaft[".position"]) - along * at(shaft[".scale"])[1] / 2
+        assert tail == pytest.approx(tool, abs=1e-5)  # it starts at the tool point
+
+
+#: Each surface's solid as the page has it: its geometry's type and parameters, its material.
+SURFACES_JS = """() => {
+    const group = viewer.scene_tree.children["meshcat"].children["surfaces"];
+    const out = {};
+    for (const [name, node] of Object.entries(group ? group.children : {})) {
+        const body = node.children["body"].object.children[0];
+        out[name] = {type: body.geometry.type, ...body.geometry.parameters,
+                     opacity: body.material.opacity, transparent: body.material.transparent};
+    }
+    return out;
+}"""
+
+
+def base_frame(elements: list[float]) -> np.ndarray:
+    """A page's world matrix (three.js' column-major elements, y up) in the base frame (z up)."""
+    to_base = np.array([[1, 0, 0, 0], [0, 0, -1, 0], [0, 1, 0, 0], [0, 0, 0, 1.0]])
+    return to_base @ np.array(elements).reshape(4, 4).T
+
+
+def colours(png: bytes) -> tuple[float, int]:
+    """The share of the canvas in the surfaces' sand colour; how many pixels are amber."""
+    pixels = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
+    r, g, b = pixels[..., 0], pixels[..., 1], pixels[..., 2]
+    sand = (r > 90) & (r - b > 30) & (r - g > 5) & (r - g < 45)
+    amber = (r > 200) & (g > 110) & (g < 190) & (b < 90)
+    return float(sand.mean()), int(amber.sum())
+
+
+def test_the_live_view_shows_surfaces_and_the_contact_force_in_chromium(browser, robot) -> None:
+    from cosmos.observers.view import CONTACT_SCALE
+
+    loop = contact_loop(robot)
+    tool = pose_of(robot, loop.arm.q)[0]
+    with View(robot, serve=True, fps=1000.0) as view:  # a frame every tick
+        view.on_tick(loop)
+        page = browser.new_page(viewport={"width": 960, "height": 640})
+        errors: list[str] = []
+        page.on("pageerror", lambda error: errors.append(str(error)))
+        page.goto(view.url)
+        page.wait_for_function("() => typeof viewer !== 'undefined' && Object.keys(viewer"
+                               ".scene_tree.children['meshcat']?.children['surfaces']?.children"
+                               " ?? {}).length === 3", timeout=20_000)
+        drawn(page)
+        surfaces = page.evaluate(SURFACES_JS)
+        assert surfaces["table"] == {"type": "BoxGeometry", "width": pytest.approx(1.2),
+                                     "height": pytest.approx(1.2), "depth": pytest.approx(0.005),
+                                     "widthSegments": 1, "heightSegments": 1,
+                                     "depthSegments": 1, "opacity": 1, "transparent": False}
+        assert surfaces["ball"]["type"] == "SphereGeometry"
+        assert surfaces["ball"]["radius"] == pytest.approx(0.05)
+        assert (surfaces["block"]["opacity"], surfaces["ball"]["opacity"]) == (1, 1)
+        table = base_frame(page.evaluate(MATRIX_JS, "surfaces/table/body"))
+        assert table[2, 3] + 0.0025 == pytest.approx(0.3, abs=1e-6)  # its top face on the plane
+        assert page.evaluate(VISIBLE_JS, "contact")
+        head = base_frame(page.evaluate(MATRIX_JS, "contact/head"))
+        along = head[:3, 1] / np.linalg.norm(head[:3, 1])
+        assert along == pytest.approx([0, 0, 1], abs=1e-6)
+        apex = head[:3, 3] + along * 0.045 / 2
+        assert apex - tool == pytest.approx([0, 0, 15 * CONTACT_SCALE], abs=1e-5)
+        sand, amber = colours(canvas_png(page))
+        assert sand > 0.05, f"the surfaces are not visible: {sand:.2%} of the canvas"
+        assert amber > 50, f"the contact arrow is not visible: {amber} pixels"
+
+        loop.arm.contact_force = np.zeros(3)  # the tool lifts off, the table is forgotten
+        loop.arm.surfaces = {k: v for k, v in loop.arm.surfaces.items() if k != "table"}
+        view.on_tick(loop)
+        page.wait_for_function("() => viewer.scene_tree.children['meshcat'].children"
+                               "['surfaces'].children['table'] === undefined", timeout=10_000)
+        assert sorted(page.evaluate(SURFACES_JS)) == ["ball", "block"]
+        assert not page.evaluate(VISIBLE_JS, "contact")
+        drawn(page)
+        assert colours(canvas_png(page))[1] < amber / 10  # the arrow went with the force
+        assert not errors
+        page.close()
+
+
+def test_the_compiled_encoding_of_a_frame_is_meshcats_set_transform(robot) -> None:
+    """Every pose of a frame, encoded by the compiled kernel, is byte for byte what Meshcat's
+    ``umsgpack.packb(SetTransform(matrix, path).lower())`` is."""
+    from meshcat.commands import SetTransform
+    from meshcat.path import Path as MeshcatPath
+
+    from cosmos.observers import view as module
+
+    view = View(robot, serve=False)
+    matrices = np.random.default_rng(3).normal(size=view._matrices.shape)
+    heads, offsets = module._transform_heads(view._paths)
+    out = np.empty(heads.size + 16 * 9 * len(view._paths), dtype=np.uint8)
+    size = module._kernels()[2](matrices, heads, offsets, sys.byteorder == "little", out)
+    records = module._records(out[:size].tobytes())
+    assert size == out.size
+    assert [path for _, path, _ in records] == view._paths
+    for (kind, path, data), matrix in zip(records, matrices, strict=True):
+        assert kind == b"t"
+        assert data == umsgpack.packb(SetTransform(matrix, MeshcatPath().append(path)).lower())
+        assert umsgpack.unpackb(data)["matrix"] == matrix.T.ravel().tolist()  # column by column
 
 
 def listening_sockets(pid: int) -> list[tuple[str, int]]:
