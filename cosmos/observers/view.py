@@ -1,4 +1,4 @@
-"""The 3D view: the arm, its set-point, compliance, obstacles and pushes, in a web browser.
+"""The 3D view: the arm, its set-point, compliance, obstacles, surfaces and forces, in a browser.
 
 :class:`View` watches the servo loop and draws, with Meshcat (three.js in the browser):
 
@@ -6,35 +6,63 @@
   sphere at each joint, placed from the model's frames, and a triad at the tool point;
 - the tool point's set-point (a small green sphere; hidden during joint moves);
 - the active compliance constraint, translucent: a line, a plane, a circle or a sphere;
-- the obstacles, each with a translucent shell for its margin, following their SHIFTs;
-- a PUSH as an arrow whose head touches the tool point, 2 cm per newton.
+- the obstacles, translucent red, each with a shell for its margin, following their SHIFTs;
+- the contact surfaces, solid (opaque, sand-coloured): a plane as a slab 1.2 m square and
+  5 mm thick whose top face is on the plane, a box, a sphere;
+- a PUSH as a magenta arrow whose head touches the tool point, 2 cm per newton, and the
+  contact force (what the surfaces exert on the tool) as an amber arrow from the tool point
+  along the force, 1 cm per newton; each is hidden while its force is 0.
 
 It streams to a live page (``serve``), records the run as an animation in one static HTML file
 (``record``), or both, and costs the servo little: :meth:`View.on_tick` only counts, except
 every ``rate // fps`` ticks (so at least ``fps`` frames per simulated second; 30 by default),
 where compiled kernels place every part at once and encode their Meshcat ``set_transform``
 commands, which go to the server in one non-blocking write. Objects are created once
-(``set_object``), then only moved; an obstacle or a constraint is sent again only when it
-appears, moves or goes. Pacing in real time is the caller's (``cosmos run --view`` adds the
-:class:`~cosmos.observers.progress.RealTimePacer`).
+(``set_object``), then only moved; an obstacle, a surface or a constraint is sent again only
+when it appears, moves or goes. Pacing in real time is the caller's (``cosmos run --view``
+adds the :class:`~cosmos.observers.progress.RealTimePacer`).
 
-The server is a subprocess (``python -m cosmos.observers.view``), so that serving pages and
-web sockets never runs on the servo's interpreter. It is Meshcat's viewer (its
-``main.min.js``) behind a small tornado application of our own, because of what
-``meshcat/servers/zmqserver.py`` (0.3.2) does: its ``ZMQWebSocketBridge`` calls
-``app.listen(port)`` with no address, so its web server listens on every interface (0.0.0.0
-and ::) whatever ``host`` says (``host`` only goes into the printed URL), and its ZeroMQ
-protocol is a REQ/REP round trip per command. Ours listens on ``host`` only (127.0.0.1 by
-default), and nowhere else: the view writes its batches into the server's standard input (a
-non-blocking pipe), which the server reads every 12 ms, so the servo never waits for it and
-wakes nobody. The server keeps the scene (for pages that open later) and passes on to the
-browsers, at most every 12 ms, the poses that changed. It exits when its standard input
-closes, so it cannot outlive the program that started it.
+What Meshcat does is Meshcat's: every object is made of :mod:`meshcat.geometry` (``Box``,
+``Sphere``, ``Cylinder`` -- a cone is one with ``radiusTop=0`` --, a ``TriangularMeshGeometry``
+for the compliance circle's torus, which Meshcat lacks, ``LineSegments`` of a
+``PointsGeometry`` for the floor, ``triad``, ``Mesh`` in a ``MeshPhongMaterial``), every
+command is one of :mod:`meshcat.commands` (``SetObject``, ``SetTransform``, ``SetProperty``,
+``Delete``, ``SetAnimation``) packed as Meshcat's ``Visualizer`` packs it,
+``umsgpack.packb(command.lower())``, and a recording is a :mod:`meshcat.animation`
+``Animation``. Meshcat is loaded (about a second) only when a view is made, while its server
+starts. Three things are ours, for a reason:
+
+- The per-frame encoding of the arm's poses. A compiled kernel writes the bytes of Meshcat's
+  packed ``SetTransform(matrix, path)`` for every part (the part that depends on the path is
+  packed once, from Meshcat's own command; a test holds the two byte for byte), because
+  ``lower()`` and ``packb`` per command take 1.2-3 ms for a frame's 16 poses against 8 us
+  (150-400 times as long: 36-90 us per servo tick at 30 frames per second, about the tick
+  itself).
+- The animation's tracks, filled from the key frames that the recording picks (where a value
+  changes) and converted in one vectorised call, rather than by Meshcat's
+  ``at_frame(...).set_transform``, which inserts one frame at a time and drops the scale that
+  the links' unit cylinders need.
+- The server. It is a subprocess (``python -m cosmos.observers.view``), so that serving pages
+  and web sockets never runs on the servo's interpreter: Meshcat's viewer (its
+  ``main.min.js``) behind a small tornado application of our own, because of what
+  ``meshcat/servers/zmqserver.py`` (0.3.2) does: its ``ZMQWebSocketBridge`` calls
+  ``app.listen(port)`` with no address, so its web server listens on every interface (0.0.0.0
+  and ::) whatever ``host`` says (``host`` only goes into the printed URL), and its ZeroMQ
+  protocol is a REQ/REP round trip per command. Ours listens on ``host`` only (127.0.0.1 by
+  default), and nowhere else: the view writes its batches into the server's standard input
+  (a non-blocking pipe), which the server reads every 12 ms, so the servo never waits for it
+  and wakes nobody. The server keeps the scene (for pages that open later) and passes on to
+  the browsers, at most every 12 ms, the poses that changed. It exits when its standard input
+  closes, so it cannot outlive the program that started it.
 
 A recording keeps the frames at ``record_fps`` (30) per simulated second, key frames only
 where a value changes, in float32, and writes them as one Meshcat animation with Meshcat's
 viewer inlined: the file replays in a browser from disk, with no server (about 1 MB, most of
 it the viewer's script, plus some 40 kB per simulated second).
+
+The simulator's surfaces and contact force are read in :meth:`View._frame` from the arm
+(``loop.arm.surfaces``: name -> an obstacle-style row of :mod:`cosmos.control.shapes`;
+``loop.arm.contact_force``: (3,) [N], base frame); an arm without them draws none.
 """
 
 from __future__ import annotations
@@ -838,8 +866,11 @@ class _Server:
             machine's, or it did not answer within ``timeout``).
     """
 
-    def __init__(self, host: str, port: int | None, timeout: float = START_TIMEOUT) -> None:
+    def __init__(self, host: str, port: int | None, timeout: float = START_TIMEOUT, *,
+                 wait: bool = True) -> None:
         self._closed = False
+        self._timeout = timeout
+        self._deadline = time.monotonic() + timeout
         command = [sys.executable, "-m", "cosmos.observers.view", "--host", host]
         if port is not None:
             command += ["--port", str(port)]
@@ -861,15 +892,24 @@ class _Server:
             pass
         self._unsent = b""
         self._buffer = b""
+        self.url = ""
+        if wait:
+            self.wait_ready()
+
+    def wait_ready(self) -> None:
+        """Wait until the server listens (at most ``timeout`` from its start); sets ``url``.
+
+        Raises:
+            ViewError: it did not start (the server is stopped).
+        """
         try:
             lines = {}
-            deadline = time.monotonic() + timeout
             while "ready" not in lines:
-                line = self._line(deadline)
+                line = self._line(self._deadline)
                 if line is None:
                     self._kill()
                     raise ViewError(self._failure(
-                        f"the view's server did not start within {timeout:g} s"))
+                        f"the view's server did not start within {self._timeout:g} s"))
                 key, _, value = line.partition("=")
                 if key == "error":
                     raise ViewError(value)
@@ -1006,12 +1046,23 @@ class View:
                 self.record.write_text("", encoding="utf-8")
             except OSError as error:
                 raise ViewError(f"cannot write '{record}': {error.strerror or error}") from None
-        self._setup_arm(robot)
+        # the server starts while the scene is built (loading Meshcat takes about a second)
+        self._server = _Server(host, port, wait=False) if serve else None
+        try:
+            self._setup_arm(robot)
+            self._kernels = _kernels()
+            if self._server is not None:
+                self._server.wait_ready()
+        except BaseException:
+            if self._server is not None:
+                self._server.close()
+            if self.record is not None:
+                self.record.unlink(missing_ok=True)
+            raise
         self._setpoint_path, self._force_path = f"{_ROOT}/setpoint", f"{_ROOT}/force"
         self._contact_path = f"{_ROOT}/contact"
         self._shown = {self._setpoint_path: False, self._force_path: False,
                        self._contact_path: False}
-        self._kernels = _kernels()
         self._items: list[_Item] = []
         self._version = 0
         self._obstacles: dict[str, _Item] = {}
@@ -1028,18 +1079,11 @@ class View:
         self._ticks = 0
         self._next_live = self._next_record = 0
         self._live_every = self._record_every = 1
-        self._server: _Server | None = None
         self._live: _Live | None = None
         self._recording = _Recording(self) if self.record is not None else None
         self.url: str | None = None
         self._closed = False
-        if serve:
-            try:
-                self._server = _Server(host, port)
-            except BaseException:
-                if self.record is not None:
-                    self.record.unlink(missing_ok=True)
-                raise
+        if self._server is not None:
             self.url = self._server.url
             home = robot.posture("home")
             self._place_arm(robot.model, home, np.zeros(3))
