@@ -444,6 +444,13 @@ def test_the_compiled_encoding_of_a_frame_is_meshcats_set_transform(robot) -> No
         assert kind == b"t"
         assert data == umsgpack.packb(SetTransform(matrix, MeshcatPath().append(path)).lower())
         assert umsgpack.unpackb(data)["matrix"] == matrix.T.ravel().tolist()  # column by column
+    from cosmos.control.shapes import obstacle_row
+
+    ball = module._obstacle("/meshcat/obstacles/ball", obstacle_row("sphere", (0.1, -0.6, 1.3),
+                                                                     radius=0.05))
+    ball.move(matrices[0])  # a SHIFT moves an obstacle at every frame
+    assert ball.record() == module._record(module._command(SetTransform(
+        matrices[0], MeshcatPath().append("/meshcat/obstacles/ball"))))
 
 
 def listening_sockets(pid: int) -> list[tuple[str, int]]:

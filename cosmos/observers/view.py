@@ -32,12 +32,12 @@ command is one of :mod:`meshcat.commands` (``SetObject``, ``SetTransform``, ``Se
 ``Animation``. Meshcat is loaded (about a second) only when a view is made, while its server
 starts. Three things are ours, for a reason:
 
-- The per-frame encoding of the arm's poses. A compiled kernel writes the bytes of Meshcat's
-  packed ``SetTransform(matrix, path)`` for every part (the part that depends on the path is
-  packed once, from Meshcat's own command; a test holds the two byte for byte), because
-  ``lower()`` and ``packb`` per command take 1.2-3 ms for a frame's 16 poses against 8 us
-  (150-400 times as long: 36-90 us per servo tick at 30 frames per second, about the tick
-  itself).
+- The per-frame encoding of poses (the arm's parts, a moving obstacle). A compiled kernel
+  writes the bytes of Meshcat's packed ``SetTransform(matrix, path)`` (the part that depends
+  on the path is packed once, from Meshcat's own command; a test holds the two byte for
+  byte), because ``lower()`` and ``packb`` per command take 1.2-3 ms for a frame's 16 poses
+  against 8 us (150-400 times as long: 36-90 us per servo tick at 30 frames per second,
+  about the tick itself).
 - The animation's tracks, filled from the key frames that the recording picks (where a value
   changes) and converted in one vectorised call, rather than by Meshcat's
   ``at_frame(...).set_transform``, which inserts one frame at a time and drops the scale that
@@ -449,6 +449,7 @@ class _Item:
         self.commands = commands
         self.matrix = matrix
         self.moves = 0
+        self._encoding: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     def move(self, matrix: np.ndarray) -> None:
         """Put it at ``matrix`` (4, 4)."""
@@ -460,10 +461,17 @@ class _Item:
         self.move(_obstacle_matrix(row))
 
     def record(self) -> bytes:
-        """Its pose as a ``set_transform`` record of a batch."""
-        from meshcat.commands import SetTransform
+        """Its pose as a ``set_transform`` record of a batch, encoded as the arm's poses are.
 
-        return _record(_command(SetTransform(self.matrix, _at(self.path))))
+        (A moving obstacle is sent at every frame: Meshcat's ``lower()`` and ``packb`` took
+        0.35 ms a move.)
+        """
+        if self._encoding is None:
+            heads, offsets = _transform_heads([self.path])
+            self._encoding = heads, offsets, np.empty(heads.size + _MATRIX_BYTES, np.uint8)
+        heads, offsets, out = self._encoding
+        size = _kernels()[2](self.matrix[None], heads, offsets, sys.byteorder == "little", out)
+        return out[:size].tobytes()
 
 
 #: The columns of an obstacle row that say where it is and how it moves, not what it is.
