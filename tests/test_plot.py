@@ -101,7 +101,7 @@ def test_the_force_panel_draws_the_push(traces, tmp_path):
 
 def with_contact(data: dict[str, np.ndarray], path: Path) -> Path:
     """``data`` written as a trace with the contact columns of LANGUAGE.md v1 (cfz = 12 N)."""
-    names = [*columns(6), "cfx", "cfy", "cfz"]
+    names = columns(6)
     data = dict(data, cfx=np.zeros_like(data["t"]), cfy=np.zeros_like(data["t"]),
                 cfz=np.where(data["t"] > 0.3, 12.0, 0.0))
     np.savetxt(path, np.column_stack([data[n] for n in names]), delimiter=",",
@@ -155,10 +155,10 @@ def test_missing_trace_is_an_error_not_a_traceback(tmp_path):
     ("", "is not a COSMOS trace: its first line is empty"),
     (",".join(columns(6)) + "\n", "is an empty trace: it has a header and no rows"),
     (",".join(columns(6)) + "\n\n", "is an empty trace"),
-    (",".join(columns(6)) + "\n" + ",".join(["0"] * 34) + "\n1,2,3\n",
-     "is not a COSMOS trace: line 3 has 3 columns where the header has 34"),
+    (",".join(columns(6)) + "\n" + ",".join(["0"] * 37) + "\n1,2,3\n",
+     "is not a COSMOS trace: line 3 has 3 columns where the header has 37"),
     (",".join(columns(6)) + "\n1,2,3\n",
-     "is not a COSMOS trace: its rows do not have the 34 columns of its header"),
+     "is not a COSMOS trace: its rows do not have the 37 columns of its header"),
 ])
 def test_what_is_not_a_trace_exits_2_naming_the_file(tmp_path, content, words):
     bad = tmp_path / "bad.csv"
@@ -206,7 +206,8 @@ def long_trace(source: Path, path: Path, rows: int) -> Path:
     block = np.column_stack([data[n] for n in names])
     table = np.tile(block, (rows // len(block) + 1, 1))[:rows]
     table[:, 0] = np.arange(rows) * 1e-3
-    decimals = np.array([6, 0] + [6] * 16 + [5] * 6 + [4] * 6 + [3] * 3 + [6], dtype=np.int64)
+    decimals = np.array([6, 0] + [6] * 16 + [5] * 6 + [4] * 6 + [3] * 3 + [6] + [3] * 3,
+                        dtype=np.int64)
     text = np.zeros(table.size * 24, dtype=np.uint8)
     size = _format_rows(table, decimals, text)
     with path.open("wb") as f:

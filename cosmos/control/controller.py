@@ -145,6 +145,8 @@ class OperationalSpaceController:
             torque limits (then the decoupling did not hold at that tick).
         joint_rate: the joints' rate limits (n,) [rad/s].
         torque_limit: the torque limits (n,) [N m] the command is kept within.
+        force_sensed: the wrist force sensor's reading handed to the last tick (3,) [N]:
+            the external force on the tool, base frame (zeros until one is handed).
     """
 
     def __init__(self, robot: Robot, gains: Gains | None = None, *, null_kp: float = 100.0,
@@ -190,6 +192,7 @@ class OperationalSpaceController:
         self.set_gains(gains if gains is not None else Gains())
         self.obstacles = ObstacleField()
         self.clearance = float("nan")
+        self.force_sensed = np.zeros(3)
         self._capsule_setup()
         self.source: Any = None  # an EEDP approximation, or None for the exact EEDPs
         self.fallbacks = 0  # ticks where the approximation did not apply
@@ -324,13 +327,18 @@ class OperationalSpaceController:
         self._ws.gains[:] = np.hstack([gains.kp, gains.kv])
 
     def command(self, q: np.ndarray, dq: np.ndarray, setpoint: SetPoint,
-                mode: TaskMode = TaskMode.POSE, t: float = 0.0) -> np.ndarray:
+                mode: TaskMode = TaskMode.POSE, t: float = 0.0,
+                force_sensed: np.ndarray | None = None) -> np.ndarray:
         """Joint torques (n,) [N m] that servo the task ``mode`` to ``setpoint`` at ``(q, dq)``.
 
         ``t`` [s] is the controller's clock, which places moving obstacles. ``q`` and ``dq``
         are trusted (the servo loop's own arrays); validate them at the edge with
-        :meth:`Robot.check_configuration` if they come from elsewhere.
+        :meth:`Robot.check_configuration` if they come from elsewhere. ``force_sensed``
+        (3,) [N], the wrist sensor's reading at ``(q, dq)`` (the external force on the tool,
+        base frame), is kept as :attr:`force_sensed` (a measurement, like the state).
         """
+        if force_sensed is not None:
+            self.force_sensed = force_sensed
         avoiding = bool(self.obstacles.names)
         if avoiding is not self._attracting:  # the goal's pull bounded while obstacles are about
             self._ws.params[_law.A_MAX] = self._attraction if avoiding else 0.0

@@ -1,10 +1,11 @@
 """The trace: one CSV row per servo tick, with the columns of the language contract.
 
 Columns: ``t, line, x, y, z, xd, yd, zd, qw, qx, qy, qz, q1..qn, dq1..dqn, tau1..taun,
-fx, fy, fz, clearance``. Each row is the state, set-point and command at the same instant
-``t``: the tool point and its set-point [m], the tool orientation (w, x, y, z), the joints
-[rad] and rates [rad/s], the commanded torques after saturation [N m], the external force of
-a PUSH [N] and the smallest clearance to an obstacle [m], empty when there is none.
+fx, fy, fz, clearance, cfx, cfy, cfz``. Each row is the state, set-point and command at the
+same instant ``t``: the tool point and its set-point [m], the tool orientation (w, x, y, z),
+the joints [rad] and rates [rad/s], the commanded torques after saturation [N m], the
+external force of a PUSH [N], the smallest clearance to an obstacle [m], empty when there is
+none, and the force the surfaces exert on the tool [N], base frame (0 when nothing touches).
 
 Rows are kept in a preallocated block filled by a compiled kernel. A full block is formatted
 and written by a writer thread (the formatting kernel releases the GIL, so it runs on another
@@ -53,18 +54,23 @@ class TraceError(CosmosError):
         super().__init__(f"cannot write the trace '{path}': {error.strerror or error}")
 
 
+#: The contact-force columns [N] that LANGUAGE.md v1 adds after ``clearance``; a trace read
+#: back may have them or not (one written before them).
+CONTACT_COLUMNS = ("cfx", "cfy", "cfz")
+
+
 def columns(n: int) -> list[str]:
     """The trace's column names for an arm of ``n`` joints."""
     names = ["t", "line", "x", "y", "z", "xd", "yd", "zd", "qw", "qx", "qy", "qz"]
     names += [f"q{i}" for i in range(1, n + 1)]
     names += [f"dq{i}" for i in range(1, n + 1)]
     names += [f"tau{i}" for i in range(1, n + 1)]
-    return names + ["fx", "fy", "fz", "clearance"]
+    return names + ["fx", "fy", "fz", "clearance", *CONTACT_COLUMNS]
 
 
 @numba.njit(cache=True, nogil=True)
 def _record(rows, k, t, line, clearance, position, setpoint, rotation, q, dq, tau, limit,
-            force):
+            force, contact):
     """Fill row ``k`` of ``rows`` with one tick's columns (the torques as saturated)."""
     n = q.size
     row = rows[k]
@@ -81,6 +87,8 @@ def _record(rows, k, t, line, clearance, position, setpoint, rotation, q, dq, ta
     for i in range(3):
         row[12 + 3 * n + i] = force[i]
     row[15 + 3 * n] = clearance
+    for i in range(3):
+        row[16 + 3 * n + i] = contact[i]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -168,8 +176,8 @@ class Trace:
         self._file: IO[bytes] | None = file
         # Decimals per column: t and positions to the micrometre, the line as an integer,
         # rates to 1e-5, torques to 1e-4 N m, forces to 1e-3 N, the clearance to 1e-6 m.
-        self._decimals = np.array([6, 0] + [6] * 10 + [6] * n + [5] * n + [4] * n + [3] * 3 + [6],
-                                  dtype=np.int64)
+        self._decimals = np.array([6, 0] + [6] * 10 + [6] * n + [5] * n + [4] * n + [3] * 3 + [6]
+                                  + [3] * 3, dtype=np.int64)
         self._text = np.zeros(block * len(self.names) * 24, dtype=np.uint8)
         self._writer = ThreadPoolExecutor(max_workers=1, thread_name_prefix="trace")
         self._pending: Future[None] | None = None
@@ -196,7 +204,8 @@ class Trace:
             # The arrays a tick reads live as long as the loop: gathered once.
             eedp = controller.eedp
             arrays = self._arrays = (eedp.position, controller.target, eedp.rotation, arm.q,
-                                     arm.dq, controller.tau, self._limit, arm.force)
+                                     arm.dq, controller.tau, self._limit, arm.force,
+                                     arm.contact_force)
             self._record = specialised(_record, self._rows, 0, 0.0, 0, 0.0, *arrays)
         self._record(self._rows, self._count, arm.t, loop.line, controller.clearance, *arrays)
         self._count += 1
@@ -279,9 +288,6 @@ class Trace:
 
 # -- reading a trace back --------------------------------------------------------------------
 
-#: The contact-force columns [N] that LANGUAGE.md v1 adds after ``clearance``; a trace may
-#: have them or not.
-CONTACT_COLUMNS = ("cfx", "cfy", "cfz")
 #: The writer writes a value of this magnitude or more as ``inf``; the reader reads it so.
 LARGEST = 1e12
 #: A first line longer than this [bytes] is not a trace's header, nor a longer line a row.
@@ -301,8 +307,9 @@ def read_trace(path: str | Path, names: Sequence[str] | None = None) -> dict[str
     magnitude :data:`LARGEST` or more as an infinity, as the writer would have written it.
 
     The header holds the columns of :func:`columns` (with or without the contact forces
-    ``cfx, cfy, cfz`` after ``clearance``), and may go on with further named columns (the
-    contract's "these columns at least"). Blank lines are skipped.
+    ``cfx, cfy, cfz`` after ``clearance``: a trace written before them has none), and may
+    go on with further named columns (the contract's "these columns at least"). Blank lines
+    are skipped.
 
     Returns:
         The columns by name, each (rows,) [the units of the trace]; views of one array.

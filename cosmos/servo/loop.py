@@ -6,14 +6,18 @@ instant), and then applies the torques to the arm for one servo period. The loop
 arm only through the small :class:`Arm` protocol, so a real arm's torque interface can stand
 where the simulator stands.
 
+The controller gets the arm's wrist force sensor (:attr:`Arm.force_sensed`) as a measurement
+beside ``(q, dq)``, as a real arm's sensor would hand it over.
+
 The loop also watches the state it hands the controller, as a real arm's controller does:
 a joint faster than its speed limit (the robot's ``speed_limit``, Pinocchio's
-``model.velocityLimit``) or an obstacle inside a link (a clearance below zero) is a
-*protective stop*. The tick raises :class:`ProtectiveStop` before its command is applied;
-:meth:`ServoLoop.brake` then stops the arm in joint space within its torque limits and holds
+``model.velocityLimit``), an obstacle inside a link (a clearance below zero) or a link inside
+a surface (the arm's collision report, :attr:`Arm.collision`) is a *protective stop*. The
+tick raises :class:`ProtectiveStop` before its command is applied; :meth:`ServoLoop.brake`
+then stops the arm in joint space within its torque limits and holds
 it where it came to rest. The watch costs a compiled call over the joints and one comparison
-a tick; what the stop reports (which joint, which obstacle and link) is worked out only when
-it trips.
+a tick, and a look at the arm's collision report; what the stop reports (which joint, which
+obstacle or surface and link) is worked out only when it trips.
 """
 
 from __future__ import annotations
@@ -32,13 +36,17 @@ from cosmos.errors import CosmosError
 
 
 class Arm(Protocol):
-    """What the servo loop needs of an arm: state, a torque input, a tool and a push."""
+    """What the servo loop needs of an arm: state, sensors, a torque input, a tool and a push."""
 
     t: float  # [s]
     q: np.ndarray  # (n,) [rad]
     dq: np.ndarray  # (n,) [rad/s]
     tau: np.ndarray  # (n,) [N m], as applied (after saturation)
-    force: np.ndarray  # (3,) [N], external force on the tool point
+    force: np.ndarray  # (3,) [N], the PUSH force on the tool point, base frame
+    force_sensed: np.ndarray  # (3,) [N], the wrist sensor: the external force on the tool
+    #                           (contact and PUSH), base frame, as the environment exerts it
+    contact_force: np.ndarray  # (3,) [N], the surfaces' part of it
+    collision: Any  # a link inside a surface (with .link, .surface, .depth [m]), or None
 
     def step(self, tau: np.ndarray) -> None:
         """Apply ``tau`` for one servo period."""
@@ -58,7 +66,7 @@ class Observer(Protocol):
 
 
 class ProtectiveStop(CosmosError):
-    """The servo loop's watch tripped: a joint over its speed limit, or an obstacle in a link.
+    """The servo loop's watch tripped: a joint too fast, an obstacle in a link, a link in a surface.
 
     The tick that found it did not apply its command; :meth:`ServoLoop.brake` stops the arm.
 
@@ -69,20 +77,24 @@ class ProtectiveStop(CosmosError):
         limit: its speed limit [rad/s], or NaN.
         obstacle: the obstacle inside a link, or None.
         link: that link's name, or None.
-        depth: how deep the obstacle is inside the link [m], or NaN.
+        surface: the surface a link is inside, or None.
+        depth: how deep the obstacle is inside the link, or the link inside the surface [m],
+            or NaN.
         braking: how long the brake took [s], once whoever caught the stop has braked.
     """
 
     def __init__(self, t: float, *, joint: int | None = None, speed: float = math.nan,
                  limit: float = math.nan, obstacle: str | None = None, link: str | None = None,
-                 depth: float = math.nan) -> None:
+                 depth: float = math.nan, surface: str | None = None) -> None:
         self.t, self.joint, self.speed, self.limit = t, joint, speed, limit
-        self.obstacle, self.link, self.depth = obstacle, link, depth
+        self.obstacle, self.link, self.depth, self.surface = obstacle, link, depth, surface
         self.braking = math.nan
         if joint is not None:
             reason = (f"joint {joint} reached {abs(speed):.3f} rad/s "
                       f"({math.degrees(abs(speed)):.1f} deg/s), over its speed limit of "
                       f"{limit:.3f} rad/s ({math.degrees(limit):.4g} deg/s)")
+        elif surface is not None:
+            reason = f"the {link} is {depth * 1e3:.3g} mm inside surface '{surface}' (a collision)"
         else:
             reason = f"obstacle '{obstacle}' is {depth * 1e3:.3g} mm inside the {link}"
         super().__init__(f"{reason}, at t = {t:.3f} s")
@@ -169,17 +181,20 @@ class ServoLoop:
         """Run one servo period; returns the commanded torques (n,) [N m] (before saturation).
 
         Raises:
-            ProtectiveStop: a joint is over its speed limit, or an obstacle is inside a link,
-                in the state this tick read; its command was not applied (call :meth:`brake`).
+            ProtectiveStop: a joint is over its speed limit, an obstacle is inside a link, or
+                a link inside a surface, in the state this tick read; its command was not
+                applied (call :meth:`brake`).
         """
         arm = self.arm
-        tau = self.controller.command(arm.q, arm.dq, self.setpoint, self.mode, arm.t)
+        tau = self.controller.command(arm.q, arm.dq, self.setpoint, self.mode, arm.t,
+                                      arm.force_sensed)
         if self.watch:
             dq = arm.dq
             if dq is not self._watched:
                 self._over = specialised(first_over, dq, self.speed_limit)
                 self._watched = dq
-            if self._over(dq, self.speed_limit) >= 0 or self.controller.clearance < 0.0:
+            if (self._over(dq, self.speed_limit) >= 0 or self.controller.clearance < 0.0
+                    or arm.collision is not None):
                 raise self._stop()
         for observer in self.observers:
             observer.on_tick(self)
@@ -194,6 +209,10 @@ class ServoLoop:
         if joint >= 0:
             return ProtectiveStop(arm.t, joint=joint + 1, speed=float(arm.dq[joint]),
                                   limit=float(self.speed_limit[joint]))
+        if not controller.clearance < 0.0:  # (not an obstacle: a link in a surface)
+            hit = arm.collision
+            return ProtectiveStop(arm.t, surface=hit.surface, link=hit.link,
+                                  depth=float(hit.depth))
         field = controller.obstacles
         clearances = controller.clearances[:, :field.count]
         link, index = np.unravel_index(int(np.argmin(clearances)), clearances.shape)
@@ -231,7 +250,8 @@ class ServoLoop:
                 if max(dq.max(), -dq.min()) <= rest:
                     break
                 setpoint.joints[0], setpoint.joints[1], setpoint.joints[2] = q, dq, 0.0
-                tau = controller.command(q, dq, setpoint, TaskMode.JOINT, arm.t)
+                tau = controller.command(q, dq, setpoint, TaskMode.JOINT, arm.t,
+                                         arm.force_sensed)
                 slowing = eedp.A @ dq
                 rate = braking_rate(eedp.b_minus_g, slowing, limit, self.rate / 4.0)
                 tau[:] = eedp.b_minus_g - rate * slowing  # the brake overrides the command
@@ -246,4 +266,5 @@ class ServoLoop:
     def settle_observation(self) -> None:
         """Refresh the controller's view of the arm without stepping (for a final trace row)."""
         arm = self.arm
-        self.controller.command(arm.q, arm.dq, self.setpoint, self.mode, arm.t)
+        self.controller.command(arm.q, arm.dq, self.setpoint, self.mode, arm.t,
+                                arm.force_sensed)

@@ -11,6 +11,13 @@ the position is held at the stop and the velocity into it removed). Friction (vi
 Coulomb, reflected through the gears) is modelled when ``friction=True``; it is off by
 default because the controller's model, like the paper's, has none.
 
+Surfaces (:meth:`Simulator.add_surface`: planes, boxes, spheres) push back on the tool point
+that reaches into them, with the compliant contact of :mod:`cosmos.sim._contact`: the force
+is evaluated at the state at the end of each :meth:`step` (what a wrist sensor reads then,
+:attr:`Simulator.force_sensed`) and held, with PUSH's, over the next servo period, as
+:math:`J_p^T F` added to the torque. A link other than the tool's that reaches into a surface
+is a collision, reported in :attr:`Simulator.collision` for the servo loop's watch.
+
 Simulated time advances only with :meth:`step`; it has no relation to wall time.
 """
 
@@ -26,14 +33,34 @@ from cosmos import _checks
 from cosmos._compiled import specialised
 from cosmos.errors import ArgumentError, SimulationError
 from cosmos.robot import Robot
-from cosmos.sim import _integrate
+from cosmos.sim import _contact, _integrate
+from cosmos.sim.surfaces import (
+    DEFAULT_FRICTION,
+    DEFAULT_STIFFNESS,
+    LinkCollision,
+    Surfaces,
+    critical_damping,
+    surface_row,
+)
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 _WORLD = pin.Convention.WORLD  # (the same accelerations as the default, about 6 % faster here)
 
+#: The damping ratio of a surface's normal damper for the tool point's lightest effective mass
+#: (:attr:`Simulator.contact_mass`): its damper is :math:`c = 2 \zeta \sqrt{k\, m_{ref}}`.
+CONTACT_DAMPING = 0.5
+#: The friction's regularising velocity :math:`v_{s0}` [m/s] (docs/controller.md).
+CONTACT_SLIP = 1e-3
+#: The fastest the tool point is taken to move [m/s]: the contact's watch looks for surfaces
+#: within this speed times a step and a servo period of it (plus :data:`SKIN_FLOOR`).
+SKIN_SPEED = 10.0
+SKIN_FLOOR = 5e-3  # [m]
+#: A sensed force above this [N] counts as a contact (the language's CONTACT).
+CONTACT_THRESHOLD = 2.0
+
 
 class Simulator:
-    """A simulated manipulator with a torque interface.
+    r"""A simulated manipulator with a torque interface.
 
     Args:
         robot: the robot to simulate (the simulator keeps its own copy of its model).
@@ -49,12 +76,25 @@ class Simulator:
         q: joint angles (n,) [rad] (read only: use :meth:`reset` to set them).
         dq: joint rates (n,) [rad/s].
         tau: the torque applied in the last step, after saturation (n,) [N m].
-        force: the external force on the tool point (3,) [N], base frame.
+        force: the PUSH force on the tool point (3,) [N], base frame.
+        contact_force: the surfaces' force on the tool point (3,) [N], base frame, at the
+            current state (0 when nothing touches).
+        force_sensed: the wrist sensor: the external force on the tool, contact and PUSH
+            (3,) [N], base frame, as the environment exerts it (a table pressed on reads +z).
+        surface_force: the magnitude of each surface's force on the tool (k,) [N], in the
+            order of :attr:`surfaces` (views of the first ``len(surfaces)``).
+        collision: the link deepest inside a surface (:class:`LinkCollision`), or None.
+        contact_mass: :math:`m_{ref}` [kg], the tool point's lightest effective mass at the
+            ``home`` posture, for which the surfaces' dampers are set.
+        contact_damping: their damping ratio :math:`\zeta` for that mass.
+        contact_slip: the friction's regularising velocity :math:`v_{s0}` [m/s].
     """
 
     def __init__(self, robot: Robot, dt: float = 5e-4, period: float = 1e-3,
                  q0: npt.ArrayLike | None = None, *, friction: bool = False,
-                 friction_velocity: float = 0.01, max_rate: float = 100.0) -> None:
+                 friction_velocity: float = 0.01, max_rate: float = 100.0,
+                 contact_damping: float = CONTACT_DAMPING,
+                 contact_slip: float = CONTACT_SLIP) -> None:
         self.robot = robot.copy()
         self.model = self.robot.model
         self.data = self.model.createData()
@@ -77,7 +117,23 @@ class Simulator:
         self._coulomb = np.ascontiguousarray(self.robot.coulomb_friction)
         self.max_rate = _checks.positive("max_rate", max_rate)
         self.t = 0.0
+        self.contact_damping = _checks.positive("contact_damping", contact_damping,
+                                                allow_zero=True)
+        self.contact_slip = _checks.positive("contact_slip", contact_slip)
+        self._surfaces = Surfaces()
+        self._surface_names = self._surfaces.names  # (the step's test: a list, kept)
+        self.contact_force = np.zeros(3)
+        self.force_sensed = np.zeros(3)
+        self._surface_force = np.zeros(len(self._surfaces.rows))
+        self._tau_contact = np.zeros(n)
+        self._tau_base = np.zeros(n)
+        self._touching = False
+        self.collision: LinkCollision | None = None
+        self._watch: Any = None  # the contact kernels, compiled for their arguments
+        self._contact: Any = None
+        self._kernel_args: tuple[tuple[Any, ...], tuple[Any, ...]] | None = None
         self.set_timing(dt, period)
+        self._tool_setup()
         self.reset(self.robot.posture("home") if q0 is None else q0)
         # Numba loads a compiled kernel from its cache at its first use, milliseconds each:
         # done here rather than during the first servo period (saturate and friction on
@@ -100,6 +156,8 @@ class Simulator:
                 "period", f"a whole number of integration steps dt = {dt:g} s", f"{period:g} s")
         self.dt, self.period = dt, period
         self._substeps = range(substeps)
+        self._skin = SKIN_FLOOR + SKIN_SPEED * (dt + period)
+        self._kernel_args = None
 
     @property
     def substeps(self) -> int:
@@ -114,15 +172,194 @@ class Simulator:
         self.force[:] = 0.0
         self._pushing = False
         self.t = float(t)
+        self._resense()
 
     def set_tool(self, offset_flange: npt.ArrayLike) -> None:
         """Apply external forces at ``offset_flange`` (3,) [m] in the flange frame from now on."""
         self.robot.set_tool(offset_flange)
+        self._tool_setup()
+        self._resense()
 
     def apply_force(self, force_world: npt.ArrayLike) -> None:
         """Push the tool point with ``force_world`` (3,) [N], base frame, until changed."""
         self.force[:] = _checks.vector("force", force_world, 3)
         self._pushing = bool(self.force.any())
+        np.add(self.contact_force, self.force, out=self.force_sensed)
+
+    # -- surfaces ------------------------------------------------------------------------
+
+    def add_surface(self, name: str, kind: str, origin: npt.ArrayLike, *,
+                    normal: npt.ArrayLike = (0.0, 0.0, 1.0),
+                    size: npt.ArrayLike = (0.0, 0.0, 0.0),
+                    rotation: npt.ArrayLike | None = None, radius: float = 0.0,
+                    stiffness: float = DEFAULT_STIFFNESS,
+                    friction: float = DEFAULT_FRICTION) -> None:
+        r"""Add a surface that the tool point touches (:func:`cosmos.sim.surfaces.surface_row`).
+
+        Args:
+            name: the surface's name (not one of :attr:`surfaces`).
+            kind: ``plane`` (the half-space behind the plane through ``origin`` with the
+                outward ``normal``), ``box`` (centre ``origin``, full ``size`` (3,) [m],
+                ``rotation`` box to base frame) or ``sphere`` (centre ``origin``, ``radius``).
+            origin: [m], base frame.
+            normal: the plane's outward normal (any length but 0).
+            size: the box's full sizes (3,) [m], each > 0.
+            rotation: the box's rotation matrix (3, 3) (default: aligned with the base).
+            radius: the sphere's radius [m], > 0.
+            stiffness: k [N/m], > 0.
+            friction: mu, >= 0.
+
+        Its normal damper is :math:`c = 2 \zeta \sqrt{k\, m_{ref}}` (:attr:`contact_damping`,
+        :attr:`contact_mass`). The tool's contact force is evaluated at once.
+
+        Raises:
+            ArgumentError: a bad value (the message names it), or a name taken.
+        """
+        row = surface_row(kind, origin, normal=normal, size=size, rotation=rotation,
+                          radius=radius, stiffness=stiffness, friction=friction)
+        row[_contact.DAMPING] = critical_damping(row[_contact.STIFFNESS], self.contact_mass,
+                                                 self.contact_damping)
+        rows = self._surfaces.rows
+        self._surfaces.add(name, row)
+        if self._surfaces.rows is not rows:
+            self._surface_force = np.zeros(len(self._surfaces.rows))
+        self._kernel_args = None
+        self._resense()
+
+    def remove_surface(self, name: str) -> None:
+        """Remove surface ``name``; the error lists the surfaces there are."""
+        self._surfaces.remove(name)
+        self._resense()
+
+    @property
+    def surfaces(self) -> list[str]:
+        """The surfaces' names, in the order they were added."""
+        return list(self._surface_names)
+
+    def surface(self, name: str) -> np.ndarray:
+        """A copy of surface ``name``'s row (:mod:`cosmos.sim.surfaces`, for a view to draw)."""
+        return self._surfaces.rows[self._surfaces.index(name)].copy()
+
+    @property
+    def surface_force(self) -> np.ndarray:
+        """Each surface's force on the tool [N] (magnitudes), in the order of :attr:`surfaces`."""
+        return self._surface_force[:self._surfaces.count]
+
+    def touching(self, threshold: float = 0.0) -> list[str]:
+        """The surfaces whose force on the tool is above ``threshold`` [N], largest first."""
+        forces = self.surface_force
+        order = np.argsort(-forces, kind="stable")
+        return [self._surface_names[i] for i in order if forces[i] > threshold]
+
+    def _tool_setup(self) -> None:
+        """What the contact kernels need of the tool and the links (again after a new tool).
+
+        The tool point's place on the joint that carries it; the capsules of the protected
+        links that do not carry the tool, which the watch checks against the surfaces; the
+        tool point's lightest effective mass at ``home``, for the surfaces' dampers.
+        """
+        model = self.model
+        frame = model.frames[self.robot.tool_frame]
+        self._tool_joint = int(frame.parentJoint)
+        self._tool_local = frame.placement.translation.copy()
+        frames: list[int] = []
+        rows, radii, names = [], [], []
+        for capsule in self.robot.spec.capsules:
+            ends = [int(model.getFrameId(capsule.start)), int(model.getFrameId(capsule.end))]
+            carrier = model.frames[ends[1]].parentJoint
+            if not capsule.protected or carrier == self._tool_joint:
+                continue  # (a part that cannot move away; the link that carries the tool)
+            for f in ends:
+                if f not in frames:
+                    frames.append(f)
+            rows.append([frames.index(f) for f in ends])
+            radii.append(capsule.radius)
+            names.append(capsule.name)
+        self._link_names = names
+        self._frame_joints = np.array([model.frames[f].parentJoint for f in frames],
+                                      dtype=np.int64)
+        self._frame_local = np.array([model.frames[f].placement.translation for f in frames],
+                                     dtype=float).reshape(-1, 3)
+        self._link_capsules = np.array(rows, dtype=np.int64).reshape(-1, 2)
+        self._link_radii = np.array(radii, dtype=float)
+        self._points = np.zeros((len(frames) + 1, 3))
+        self._normal = np.zeros(3)
+        self._collision = np.zeros(3)
+        self._work = np.zeros((5, max(self.robot.nv, 3)))
+        self.contact_mass = self._lightest_mass()
+        rows_all = self._surfaces.rows
+        for i in range(self._surfaces.count):
+            rows_all[i, _contact.DAMPING] = critical_damping(
+                rows_all[i, _contact.STIFFNESS], self.contact_mass, self.contact_damping)
+        self._kernel_args = None
+
+    def _lightest_mass(self) -> float:
+        r""":math:`m_{ref}` [kg]: the tool point's lightest effective mass at ``home``.
+
+        The smallest eigenvalue of :math:`\Lambda_p = (J_p A^{-1} J_p^T)^{-1}` there.
+        """
+        model = self.model
+        data = model.createData()
+        q = self.robot.posture("home")
+        J = pin.computeFrameJacobian(model, data, q, self.robot.tool_frame, _LWA)[:3]
+        A = pin.crba(model, data, q)
+        A = np.triu(A) + np.triu(A, 1).T
+        inverse = J @ np.linalg.solve(A, J.T)
+        return float(1.0 / np.linalg.eigvalsh(inverse)[-1])
+
+    def _arguments(self) -> tuple[tuple[Any, ...], tuple[Any, ...]]:
+        """The contact kernels' arguments (built again when an array or a setting changes)."""
+        data, count = self.data, self._surfaces.count
+        rotations = tuple(data.oMi[i].rotation for i in range(self.model.njoints))
+        translations = tuple(data.oMi[i].translation for i in range(self.model.njoints))
+        rows = self._surfaces.rows
+        watch = (rows, count, rotations, translations, self._tool_joint, self._tool_local,
+                 self._skin, self._frame_joints, self._frame_local, self._link_capsules,
+                 self._link_radii, self._points, self._normal, self._collision)
+        j = self._tool_joint
+        contact = (rows, count, rotations[j], translations[j], self._tool_local, data.J,
+                   self.dq, j - 1, self.force, self.period, self.contact_mass,
+                   self.contact_slip, self._work, self.contact_force, self.force_sensed,
+                   self._tau_contact, self._surface_force)
+        if self._watch is None:
+            self._watch = specialised(_contact.watch, *watch)
+            self._contact = specialised(_contact.tool_contact, *contact)
+        return watch, contact
+
+    def _resense(self) -> None:
+        """The contact at the state as it is now (after a reset, a new tool or surface)."""
+        self._touching = False
+        self.contact_force[:] = 0.0
+        self._tau_contact[:] = 0.0
+        self._surface_force[:] = 0.0
+        self.force_sensed[:] = self.force
+        self.collision = None
+        if self._surface_names:
+            self._kernel_args = None
+            pin.forwardKinematics(self.model, self.data, self.q)
+            self._sense()
+
+    def _sense(self) -> None:
+        """The contact at the end of a step: the watch, then the tool's force when near.
+
+        The watch (:func:`_contact.watch`) reads the joints' placements of the last
+        integration step; only when the tool point is within the skin of a surface, or was
+        touching one, are the kinematics computed at the state and the force evaluated
+        (:func:`_contact.tool_contact`).
+        """
+        args = self._kernel_args
+        if args is None:
+            args = self._kernel_args = self._arguments()
+        found = self._watch(*args[0])
+        if found & _contact.COLLIDING:
+            depth, link, surface = self._collision
+            self.collision = LinkCollision(self._link_names[int(link)],
+                                           self._surface_names[int(surface)], float(depth))
+        elif self.collision is not None:
+            self.collision = None
+        if found & _contact.NEAR or self._touching:
+            pin.computeJointJacobians(self.model, self.data, self.q)
+            self._touching = self._contact(*args[1]) > 0
 
     def step(self, tau: np.ndarray) -> None:
         """Apply ``tau`` (n,) [N m] for one servo period, saturated at the torque limits.
@@ -138,7 +375,7 @@ class Simulator:
         if not self._saturate(tau, self._limit, applied):
             raise SimulationError(f"the torque command is not finite at t = {self.t:.4f} s: "
                                   f"{np.asarray(tau).tolist()} N m")
-        if self._pushing or self.friction:
+        if self._pushing or self.friction or self._touching:
             self._step_with_forces()
         else:  # (the servo loop's usual case, kept to the two calls per integration step)
             model, data, q, dq, state = self._arrays
@@ -147,6 +384,8 @@ class Simulator:
                 if not integrate(state, aba(model, data, q, dq, applied, _WORLD), dt, max_rate):
                     self._blown_up(applied)
         self.t += self.period
+        if self._surface_names:
+            self._sense()
 
     def _take_command(self, tau: np.ndarray) -> None:
         """Check a torque array given for the first time, and compile the saturation for it."""
@@ -157,11 +396,26 @@ class Simulator:
         self._commanded = tau
 
     def _step_with_forces(self) -> None:
-        """One servo period with an external force or friction added to the saturated torque."""
+        """One servo period with a contact, a PUSH or friction added to the saturated torque.
+
+        The contact's torque is held over the period; a PUSH's goes through the Jacobian of
+        each integration step's state.
+        """
         model, data, q, dq, state = self._arrays
+        base = self._tau_base
+        if self._touching:
+            np.add(self.tau, self._tau_contact, out=base)  # + J_p^T F_contact
+        else:
+            base[:] = self.tau
+        if not (self._pushing or self.friction):  # (contact only)
+            for _ in self._substeps:
+                if not self._integrate(state, pin.aba(model, data, q, dq, base, _WORLD),
+                                       self.dt, self.max_rate):
+                    self._blown_up(base)
+            return
         applied = self._tau_total
         for _ in self._substeps:
-            applied[:] = self.tau
+            applied[:] = base
             if self._pushing:
                 J = pin.computeFrameJacobian(model, data, q, self.robot.tool_frame, _LWA)
                 applied += J[:3].T @ self.force  # + J^T F_ext, eq. (4)
