@@ -301,7 +301,7 @@ def test_the_trace_of_a_run_with_contact_has_the_contact_force(tmp_path):
     recorded = []
     with Trace(tmp_path / "contact.csv", 6, puma560().torque_limit) as trace:
         loop.observers.append(trace)
-        for k in range(600):
+        for _ in range(600):
             loop.setpoint.cartesian[2] = max(loop.setpoint.cartesian[2] - 2e-5, z_table - 0.004)
             loop.tick()
             recorded.append(arm.contact_force.copy())
