@@ -9,7 +9,10 @@ Prints, for the PUMA 560 at a non-singular configuration:
       (c) simulates three times the seconds in all), and the closed-loop tick as a multiple of
       it,
   (d) the tick with three obstacles active near the arm (every link checked against each)
-      against the tick without, measured in the same run, in five interleaved pairs.
+      against the tick without, measured in the same run, in five interleaved pairs,
+  (e) the closed-loop tick (controller and simulator, ServoLoop.tick) with one surface the
+      tool presses on (at rest, pressing), and with one surface 5 cm away (not touching),
+      against the same loop without a surface, in five interleaved triples.
 
 Medians over repeated batches; the ratio is the figure to compare across machines, since both
 sides are measured in the same run on the same (shared, noisy) machine.
@@ -65,6 +68,33 @@ def closed_loop_rtf(dt: float, seconds: float, trace_dir: Path | None) -> float:
         trace.close()
     wall = time.perf_counter() - start
     return ticks * 1e-3 / wall
+
+
+def contact_loop(gap: float | None) -> ServoLoop:
+    """A loop holding the tool (10 cm out, pointing down) with a table ``gap`` [m] below it.
+
+    A negative ``gap`` puts the table above the tool point, the set-point ``2 |gap|`` under
+    the table: the tool presses on it (settled for a second before it is timed). None: no
+    table.
+    """
+    robot = puma560()
+    controller, arm = OperationalSpaceController(robot), Simulator(robot)
+    for part in (controller, arm):
+        part.set_tool((0.0, 0.0, 0.10))
+    arm.reset(np.radians([0.0, 45.0, -180.0, 0.0, -45.0, 0.0]))
+    loop = ServoLoop(controller, arm)
+    pose = arm.tool_pose()
+    loop.setpoint.hold(pose.translation, ori.quat_from_matrix(pose.rotation))
+    if gap is not None:
+        z_table = pose.translation[2] - gap
+        arm.add_surface("table", "plane", (0.0, 0.0, z_table))
+        if gap < 0.0:
+            loop.setpoint.cartesian[2] = z_table + 2.0 * gap
+    for _ in range(1000):
+        loop.tick()
+    if gap is not None and gap < 0.0:
+        assert arm.touching() == ["table"], "the bench's tool is not pressing on its table"
+    return loop
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -130,6 +160,24 @@ def main(argv: list[str] | None = None) -> int:
           f"{statistics.median(pair_ratios):5.2f} x the tick without ({plain:.2f} us; median of "
           f"5 pairs' ratios, {min(pair_ratios):.2f}-{max(pair_ratios):.2f}); {near} of the "
           f"{avoiding.clearances.shape[0] * 3} link-obstacle pairs within the margin")
+    loops = {name: contact_loop(gap) for name, gap in
+             (("plain", None), ("contact", -0.002), ("apart", 0.05))}
+    times: dict[str, list[float]] = {name: [] for name in loops}
+    contact_ratios: dict[str, list[float]] = {"contact": [], "apart": []}
+    for _ in range(5):
+        for name, each in loops.items():
+            times[name].append(median_us(each.tick, repeats=repeats, batch=batch))
+        for name in contact_ratios:
+            contact_ratios[name].append(times[name][-1] / times["plain"][-1])
+    plain_loop = statistics.median(times["plain"])
+    print(f"  (e) closed-loop tick (ServoLoop.tick: controller and simulator), "
+          f"{plain_loop:.2f} us without a surface:")
+    for name, words in (("contact", "one surface, in contact (pressing)"),
+                        ("apart", "one surface, not touching (5 cm)  ")):
+        ratios_e = contact_ratios[name]
+        print(f"      {words} {statistics.median(times[name]):8.2f} us   ratio  "
+              f"{statistics.median(ratios_e):5.2f} x (median of 5 triples' ratios, "
+              f"{min(ratios_e):.2f}-{max(ratios_e):.2f})")
     # The closed loops in rounds, each beside a measurement of computeAllTerms, so that a
     # slow minute slows both sides of each round's ratio alike.
     rounds = 3 if args.quick else 7

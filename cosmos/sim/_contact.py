@@ -24,6 +24,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from cosmos._compiled import numba
 from cosmos.control import _avoid, geometry
 from cosmos.control._kinematics import point_jacobian
@@ -32,124 +34,168 @@ from cosmos.control._kinematics import point_jacobian
 STIFFNESS = geometry.ROW  # k [N/m]
 DAMPING = geometry.ROW + 1  # c [N s/m]
 FRICTION = geometry.ROW + 2  # mu
-SURFACE_ROW = geometry.ROW + 3
+FORCE = geometry.ROW + 3  # output: the magnitude of the surface's force on the tool [N]
+SURFACE_ROW = geometry.ROW + 4
 
-#: What :func:`watch` returns, as bits: the tool point is near a surface (within the skin),
-#: and a link is inside one.
-NEAR, COLLIDING = 1, 2
+#: What :func:`sense` returns, as bits: the tool point is within the skin of a surface, a
+#: link is inside one, the tool point touches one.
+NEAR, COLLIDING, TOUCHING = 1, 2, 4
+
+# The kernel's own arrays are views of one buffer (:class:`Buffer`), one argument: a compiled
+# call costs 0.1-0.5 us an argument, more than the kernel's work when the tool is far from
+# every surface. The buffer starts with the settings:
+PUSH = slice(0, 3)  # the PUSH force on the tool (3,) [N], base frame
+TOOL = slice(3, 6)  # the tool point in the frame of the joint that carries it (3,) [m]
+PERIOD = 6  # T [s], the time the contact force is held
+MASS = 7  # m_ref [kg]
+SLIP = 8  # v_s0 [m/s]
+SKIN = 9  # [m]
+TOOL_JOINT = 10  # the joint (Pinocchio's index) that carries the tool point
+COUNT = 11  # how many surfaces are active (the first rows)
+FRAMES = 12  # how many of the rows of ``links`` are frames
+CAPSULES = 13  # how many capsules follow them
+LINKS = 14  # the rows of ``links`` (its layout, fixed)
+ROWS = 15  # the rows of ``scratch`` (likewise)
+JOINTS = 16  # n
+SETTINGS = 17
+
+
+class Buffer:
+    """The kernel's arrays as views of one flat buffer: settings, output, links, scratch.
+
+    Args:
+        n: the arm's joints.
+        frames: how many frames the watched capsules run between.
+        capsules: how many capsules are watched.
+
+    Attributes:
+        buffer: the whole (the kernel's argument).
+        settings: (:data:`SETTINGS`,), the layout above.
+        out: (6 + n,): the surfaces' force on the tool (3,) [N], the sensor's reading (3,)
+            [N], :math:`J_p^T F` (n,) [N m].
+        links: (frames + capsules, 4) (see :func:`sense`).
+        scratch: (frames + 6, max(n, 3)).
+    """
+
+    def __init__(self, n: int, frames: int, capsules: int) -> None:
+        width = max(n, 3)
+        sizes = [SETTINGS, 6 + n, 4 * (frames + capsules), (frames + 6) * width]
+        self.buffer = np.zeros(sum(sizes))
+        ends = np.cumsum([0, *sizes])
+        parts = [self.buffer[a:b] for a, b in zip(ends[:-1], ends[1:], strict=True)]
+        self.settings, self.out = parts[0], parts[1]
+        self.links = parts[2].reshape(frames + capsules, 4)
+        self.scratch = parts[3].reshape(frames + 6, width)
+        self.settings[LINKS], self.settings[ROWS] = frames + capsules, frames + 6
+        self.settings[JOINTS] = n
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _transform(R, t, local, out):
-    """``out = R local + t``: a point of a joint's frame in the base frame."""
+def _views(buffer):
+    """The settings, output, links and scratch of a :class:`Buffer`'s ``buffer``."""
+    rows, scratch, n = int(buffer[LINKS]), int(buffer[ROWS]), int(buffer[JOINTS])
+    width = max(n, 3)
+    a = SETTINGS
+    b = a + 6 + n
+    c = b + 4 * rows
+    return (buffer[0:a], buffer[a:b], buffer[b:c].reshape((rows, 4)),
+            buffer[c:c + scratch * width].reshape((scratch, width)))
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _place(placements, joint, local, out):
+    """``out = R local + t``: a point of a joint's frame in the base frame.
+
+    ``placements[joint]`` holds the joint's placement as Pinocchio keeps an SE3: its rotation
+    column-major (9), then its translation (3).
+    """
+    P = placements[joint]
     for i in range(3):
-        out[i] = R[i, 0] * local[0] + R[i, 1] * local[1] + R[i, 2] * local[2] + t[i]
+        out[i] = P[i] * local[0] + P[3 + i] * local[1] + P[6 + i] * local[2] + P[9 + i]
 
 
 @numba.njit(cache=True, nogil=True)
-def watch(surfaces, count, rotations, translations, tool_joint, tool_local, skin,
-          frame_joints, frame_local, capsules, radii, points, normal, collision):
-    r"""Whether the tool point is within ``skin`` of a surface, and whether a link is inside one.
+def sense(surfaces, placements, J, state, buffer, exact):
+    r"""The watch of the links and the tool point, and the tool's contact force when ``exact``.
 
-    The joints' placements are Pinocchio's ``data.oMi`` (as views) from the last integration
-    step's dynamics: one step old, so ``skin`` must exceed how far the tool point can move in
-    a step and a servo period.
+    Without ``exact`` the joints' placements are those of the last integration step's
+    dynamics (one step old: the skin exceeds how far the tool point moves in a step and a
+    servo period), and the tool's force is not evaluated: :data:`NEAR` says that it must be,
+    with the kinematics at the state. With ``exact``, the placements and ``J`` are at the
+    state, and the force is evaluated (the module's equations).
 
     Args:
-        surfaces: surface rows (k, :data:`SURFACE_ROW`).
-        count: how many of them are active (the first).
-        rotations: each joint's rotation (3, 3) in the base frame, a tuple indexed by
-            Pinocchio's joint index.
-        translations: each joint's position (3,) [m], likewise.
-        tool_joint: the joint that carries the tool point.
-        tool_local: the tool point in that joint's frame (3,) [m].
-        skin: [m].
-        frame_joints: the joint carrying each frame that a capsule runs between (f,).
-        frame_local: those frames' origins in their joints' frames (f, 3) [m].
-        capsules: (c, 2) integers, the start and end frames of each capsule watched.
-        radii: the capsules' radii (c,) [m].
-        points: scratch (f + 1, 3): the frames' positions, then the tool point.
-        normal: scratch (3,).
-        collision: output (3,): the deepest link's depth [m], capsule, surface (when
-            :data:`COLLIDING`).
+        surfaces: surface rows (k, :data:`SURFACE_ROW`); the kernel writes their
+            :data:`FORCE` (when ``exact``).
+        placements: the joints' placements (joints, 12) (see :func:`_place`).
+        J: Pinocchio's world-frame joint Jacobians, ``data.J`` (6, n) (read when ``exact``).
+        state: the simulator's state rows (its second, the joint rates (n,) [rad/s]).
+        buffer: a :class:`Buffer`'s: its ``settings``; its ``links``, the watched links:
+            first :data:`FRAMES` rows of frames (the joint that carries it, its origin in
+            that joint's frame [m]), then :data:`CAPSULES` rows (each capsule's start and
+            end frames, as rows of ``links``, and its radius [m]); its ``scratch``: the
+            frames' positions,
+            the tool point, a normal, the deepest link (its depth [m], capsule and surface,
+            when :data:`COLLIDING`), the tool point's Jacobian (3 rows); its ``out``,
+            written when ``exact``.
+        exact: whether the kinematics are at the state (and the force is wanted).
 
     Returns:
-        :data:`NEAR` | :data:`COLLIDING`, as they hold.
+        :data:`NEAR` | :data:`COLLIDING` | :data:`TOUCHING`, as they hold.
     """
+    settings, out, links, scratch = _views(buffer)
+    dq = state[1]
+    count, f = int(settings[COUNT]), int(settings[FRAMES])
+    tool, normal, deepest_row = scratch[f, 0:3], scratch[f + 1, 0:3], scratch[f + 2, 0:3]
+    joint = int(settings[TOOL_JOINT])
+    _place(placements, joint, settings[TOOL], tool)
     result = 0
-    tool = points[points.shape[0] - 1]
-    _transform(rotations[tool_joint], translations[tool_joint], tool_local, tool)
+    skin = settings[SKIN]
     for i in range(count):
         if geometry.distance(surfaces[i], tool, normal) < skin:
             result = NEAR
             break
-    if capsules.shape[0] == 0:
-        return result
-    for f in range(frame_joints.shape[0]):
-        j = frame_joints[f]
-        _transform(rotations[j], translations[j], frame_local[f], points[f])
+    # The links: each watched capsule against each surface.
+    for k in range(f):
+        _place(placements, int(links[k, 0]), links[k, 1:4], scratch[k, 0:3])
     deepest = 0.0
     for i in range(count):
         row = surfaces[i]
-        for c in range(capsules.shape[0]):
-            a, b = points[capsules[c, 0]], points[capsules[c, 1]]
-            d, s = _avoid.closed_form(row, a, b, tool, normal)  # (tool: scratch from here on)
-            if s < 0.0 and d - radii[c] < 0.0:  # a lower bound that may be inside: search
-                d, s = _avoid.search_segment(row, a, b, tool, normal)
-            depth = radii[c] - d
-            if depth > deepest:
-                deepest = depth
-                collision[0], collision[1], collision[2] = depth, c, i
+        for c in range(f, f + int(settings[CAPSULES])):
+            a, b = scratch[int(links[c, 0]), 0:3], scratch[int(links[c, 1]), 0:3]
+            radius = links[c, 2]
+            d, s = _avoid.closed_form(row, a, b, scratch[f + 3, 0:3], normal)
+            if s < 0.0 and d - radius < 0.0:  # a lower bound that may be inside: search
+                d, s = _avoid.search_segment(row, a, b, scratch[f + 3, 0:3], normal)
+            if radius - d > deepest:
+                deepest = radius - d
+                deepest_row[0], deepest_row[1], deepest_row[2] = deepest, c - f, i
     if deepest > 0.0:
         result |= COLLIDING
+    if exact and _tool_contact(surfaces, count, tool, joint - 1, J, dq, settings,
+                               scratch[f + 3:f + 6, 0:dq.size], normal, out) > 0:
+        result |= TOUCHING
     return result
 
 
 @numba.njit(cache=True, nogil=True)
-def tool_contact(surfaces, count, R, t, tool_local, J, dq, support, push, period, mass,
-                 slip, work, force, sensed, tau, surface_force):
-    r"""The surfaces' force on the tool point and its joint torques (the module's equations).
-
-    Args:
-        surfaces: surface rows (k, :data:`SURFACE_ROW`).
-        count: how many of them are active (the first).
-        R: the rotation (3, 3) of the joint carrying the tool point, base frame.
-        t: its position (3,) [m].
-        tool_local: the tool point in that joint's frame (3,) [m].
-        J: Pinocchio's world-frame joint Jacobians, ``data.J`` (6, n), at the state.
-        dq: the joint rates (n,) [rad/s].
-        support: the joint (0-based) carrying the tool point.
-        push: the PUSH force on the tool (3,) [N], base frame.
-        period: :math:`T` [s], the time the force is held.
-        mass: :math:`m_{ref}` [kg].
-        slip: :math:`v_{s0}` [m/s].
-        work: scratch (5, max(n, 3)): the point's Jacobian (rows 0-2), the point, a normal.
-        force: output, the surfaces' force on the tool (3,) [N], base frame.
-        sensed: output, ``force + push`` (3,) [N]: what a wrist sensor reads.
-        tau: output, :math:`J_p^T F` (n,) [N m].
-        surface_force: output, each surface's force's magnitude (k,) [N] (0: not touching).
-
-    Returns:
-        How many surfaces touch the tool point.
-    """
+def _tool_contact(surfaces, count, p, support, J, dq, settings, Jp, normal, out):
+    """The tool point's contact (the module's equations) into ``out``; how many touch it."""
     n = dq.size
-    Jp = work[0:3, 0:n]
-    p = work[3, 0:3]
-    _transform(R, t, tool_local, p)
-    point_jacobian(J, p, support, Jp)
+    point_jacobian(J, p, support, Jp)  # (support: 0-based, as dq)
     vx = vy = vz = 0.0
     for k in range(n):
         vx += Jp[0, k] * dq[k]
         vy += Jp[1, k] * dq[k]
         vz += Jp[2, k] * dq[k]
+    period, mass, slip = settings[PERIOD], settings[MASS], settings[SLIP]
     fx = fy = fz = 0.0
     touching = 0
-    normal = work[4, 0:3]
     for i in range(count):
         row = surfaces[i]
         rho = geometry.distance(row, p, normal)
         if rho >= 0.0:
-            surface_force[i] = 0.0
+            row[FORCE] = 0.0
             continue
         nx, ny, nz = normal[0], normal[1], normal[2]
         along = vx * nx + vy * ny + vz * nz  # n . v = -(penetration rate)
@@ -166,11 +212,11 @@ def tool_contact(surfaces, count, R, t, tool_local, J, dq, support, push, period
         fx += sx
         fy += sy
         fz += sz
-        surface_force[i] = math.sqrt(sx * sx + sy * sy + sz * sz)
+        row[FORCE] = math.sqrt(sx * sx + sy * sy + sz * sz)
         if N > 0.0:
             touching += 1
-    force[0], force[1], force[2] = fx, fy, fz
-    sensed[0], sensed[1], sensed[2] = fx + push[0], fy + push[1], fz + push[2]
+    out[0], out[1], out[2] = fx, fy, fz
+    out[3], out[4], out[5] = fx + settings[0], fy + settings[1], fz + settings[2]
     for k in range(n):
-        tau[k] = Jp[0, k] * fx + Jp[1, k] * fy + Jp[2, k] * fz  # Gamma = J_p^T F
+        out[6 + k] = Jp[0, k] * fx + Jp[1, k] * fy + Jp[2, k] * fz  # Gamma = J_p^T F
     return touching

@@ -59,6 +59,28 @@ SKIN_FLOOR = 5e-3  # [m]
 CONTACT_THRESHOLD = 2.0
 
 
+def joint_placements(data: pin.Data, joints: int) -> np.ndarray:
+    """Pinocchio's joint placements ``data.oMi`` as one (joints, 12) array, a view of them.
+
+    Pinocchio keeps them in one vector of SE3s, each its rotation (column-major) and then its
+    translation: 12 doubles at a fixed stride. One array of them is one argument of a
+    compiled call, where a tuple of views would be 2 ``joints`` arguments (2 us a call, more
+    than the kernel's work). The view is checked against every placement as they are.
+
+    Raises:
+        SimulationError: Pinocchio lays them out otherwise (another version of it).
+    """
+    first = data.oMi[0].rotation
+    stride = data.oMi[1].rotation.ctypes.data - first.ctypes.data if joints > 1 else 96
+    view = np.lib.stride_tricks.as_strided(first, shape=(joints, 12), strides=(stride, 8))
+    expected = np.array([np.concatenate([data.oMi[i].rotation.reshape(9, order="F"),
+                                         data.oMi[i].translation]) for i in range(joints)])
+    if np.array_equal(view, expected):
+        return view
+    raise SimulationError("Pinocchio's joint placements are not laid out as the contact "
+                          "kernels read them (12 doubles each at a fixed stride)")
+
+
 class Simulator:
     r"""A simulated manipulator with a torque interface.
 
@@ -110,7 +132,11 @@ class Simulator:
         self._commanded: np.ndarray | None = None  # the torque array last checked
         self._saturate: Any = None  # the saturation compiled for it
         self.tau = np.zeros(n)
-        self.force = np.zeros(3)
+        self._watched = [c for c in self.robot.spec.capsules if c.protected]  # (at most)
+        frames = {name for c in self._watched for name in (c.start, c.end)}
+        self._buffer = _contact.Buffer(n, len(frames), len(self._watched))
+        self._settings = self._buffer.settings
+        self.force = self._settings[_contact.PUSH]
         self._tau_total = np.zeros(n)
         self._limit = self.robot.torque_limit
         self._viscous = self.robot.viscous_friction
@@ -122,16 +148,17 @@ class Simulator:
         self.contact_slip = _checks.positive("contact_slip", contact_slip)
         self._surfaces = Surfaces()
         self._surface_names = self._surfaces.names  # (the step's test: a list, kept)
-        self.contact_force = np.zeros(3)
-        self.force_sensed = np.zeros(3)
-        self._surface_force = np.zeros(len(self._surfaces.rows))
-        self._tau_contact = np.zeros(n)
+        self._settings[_contact.SLIP] = self.contact_slip
+        self._sensed = self._buffer.out  # the contact kernel's output, as three views
+        self.contact_force = self._sensed[0:3]
+        self.force_sensed = self._sensed[3:6]
+        self._tau_contact = self._sensed[6:]
         self._tau_base = np.zeros(n)
         self._touching = False
         self.collision: LinkCollision | None = None
-        self._watch: Any = None  # the contact kernels, compiled for their arguments
-        self._contact: Any = None
-        self._kernel_args: tuple[tuple[Any, ...], tuple[Any, ...]] | None = None
+        self._sense_kernel: Any = None  # the contact kernel, compiled for its arguments
+        self._kernel_args: tuple[Any, ...] | None = None
+        self._placements: np.ndarray | None = None  # a view of Pinocchio's data.oMi
         self.set_timing(dt, period)
         self._tool_setup()
         self.reset(self.robot.posture("home") if q0 is None else q0)
@@ -156,8 +183,8 @@ class Simulator:
                 "period", f"a whole number of integration steps dt = {dt:g} s", f"{period:g} s")
         self.dt, self.period = dt, period
         self._substeps = range(substeps)
-        self._skin = SKIN_FLOOR + SKIN_SPEED * (dt + period)
-        self._kernel_args = None
+        self._settings[_contact.SKIN] = SKIN_FLOOR + SKIN_SPEED * (dt + period)
+        self._settings[_contact.PERIOD] = period
 
     @property
     def substeps(self) -> int:
@@ -219,11 +246,7 @@ class Simulator:
                           radius=radius, stiffness=stiffness, friction=friction)
         row[_contact.DAMPING] = critical_damping(row[_contact.STIFFNESS], self.contact_mass,
                                                  self.contact_damping)
-        rows = self._surfaces.rows
         self._surfaces.add(name, row)
-        if self._surfaces.rows is not rows:
-            self._surface_force = np.zeros(len(self._surfaces.rows))
-        self._kernel_args = None
         self._resense()
 
     def remove_surface(self, name: str) -> None:
@@ -243,7 +266,7 @@ class Simulator:
     @property
     def surface_force(self) -> np.ndarray:
         """Each surface's force on the tool [N] (magnitudes), in the order of :attr:`surfaces`."""
-        return self._surface_force[:self._surfaces.count]
+        return self._surfaces.rows[:self._surfaces.count, _contact.FORCE]
 
     def touching(self, threshold: float = 0.0) -> list[str]:
         """The surfaces whose force on the tool is above ``threshold`` [N], largest first."""
@@ -260,38 +283,35 @@ class Simulator:
         """
         model = self.model
         frame = model.frames[self.robot.tool_frame]
-        self._tool_joint = int(frame.parentJoint)
-        self._tool_local = frame.placement.translation.copy()
+        tool_joint = int(frame.parentJoint)
+        self._settings[_contact.TOOL_JOINT] = tool_joint
+        self._settings[_contact.TOOL] = frame.placement.translation
         frames: list[int] = []
-        rows, radii, names = [], [], []
-        for capsule in self.robot.spec.capsules:
+        rows, names = [], []
+        for capsule in self._watched:  # (the protected ones)
             ends = [int(model.getFrameId(capsule.start)), int(model.getFrameId(capsule.end))]
-            carrier = model.frames[ends[1]].parentJoint
-            if not capsule.protected or carrier == self._tool_joint:
-                continue  # (a part that cannot move away; the link that carries the tool)
+            if model.frames[ends[1]].parentJoint == tool_joint:
+                continue  # (the link that carries the tool)
             for f in ends:
                 if f not in frames:
                     frames.append(f)
-            rows.append([frames.index(f) for f in ends])
-            radii.append(capsule.radius)
+            rows.append([frames.index(f) for f in ends] + [capsule.radius])
             names.append(capsule.name)
         self._link_names = names
-        self._frame_joints = np.array([model.frames[f].parentJoint for f in frames],
-                                      dtype=np.int64)
-        self._frame_local = np.array([model.frames[f].placement.translation for f in frames],
-                                     dtype=float).reshape(-1, 3)
-        self._link_capsules = np.array(rows, dtype=np.int64).reshape(-1, 2)
-        self._link_radii = np.array(radii, dtype=float)
-        self._points = np.zeros((len(frames) + 1, 3))
-        self._normal = np.zeros(3)
-        self._collision = np.zeros(3)
-        self._work = np.zeros((5, max(self.robot.nv, 3)))
+        links = np.array(
+            [[model.frames[f].parentJoint, *model.frames[f].placement.translation]
+             for f in frames] + [[*ends, 0.0] for ends in rows], dtype=float).reshape(-1, 4)
+        self._buffer.links[:] = 0.0
+        self._buffer.links[:len(links)] = links
+        self._settings[_contact.FRAMES] = len(frames)
+        self._settings[_contact.CAPSULES] = len(rows)
+        self._scratch = self._buffer.scratch
         self.contact_mass = self._lightest_mass()
+        self._settings[_contact.MASS] = self.contact_mass
         rows_all = self._surfaces.rows
         for i in range(self._surfaces.count):
             rows_all[i, _contact.DAMPING] = critical_damping(
                 rows_all[i, _contact.STIFFNESS], self.contact_mass, self.contact_damping)
-        self._kernel_args = None
 
     def _lightest_mass(self) -> float:
         r""":math:`m_{ref}` [kg]: the tool point's lightest effective mass at ``home``.
@@ -307,59 +327,55 @@ class Simulator:
         inverse = J @ np.linalg.solve(A, J.T)
         return float(1.0 / np.linalg.eigvalsh(inverse)[-1])
 
-    def _arguments(self) -> tuple[tuple[Any, ...], tuple[Any, ...]]:
-        """The contact kernels' arguments (built again when an array or a setting changes)."""
-        data, count = self.data, self._surfaces.count
-        rotations = tuple(data.oMi[i].rotation for i in range(self.model.njoints))
-        translations = tuple(data.oMi[i].translation for i in range(self.model.njoints))
-        rows = self._surfaces.rows
-        watch = (rows, count, rotations, translations, self._tool_joint, self._tool_local,
-                 self._skin, self._frame_joints, self._frame_local, self._link_capsules,
-                 self._link_radii, self._points, self._normal, self._collision)
-        j = self._tool_joint
-        contact = (rows, count, rotations[j], translations[j], self._tool_local, data.J,
-                   self.dq, j - 1, self.force, self.period, self.contact_mass,
-                   self.contact_slip, self._work, self.contact_force, self.force_sensed,
-                   self._tau_contact, self._surface_force)
-        if self._watch is None:
-            self._watch = specialised(_contact.watch, *watch)
-            self._contact = specialised(_contact.tool_contact, *contact)
-        return watch, contact
+    def _arguments(self) -> tuple[Any, ...]:
+        """The contact kernel's arguments but the last (built again for a new surface)."""
+        if self._placements is None:
+            self._placements = joint_placements(self.data, self.model.njoints)
+        self._settings[_contact.COUNT] = self._surfaces.count
+        args = (self._surfaces.rows, self._placements, self.data.J, self._state,
+                self._buffer.buffer)
+        if self._sense_kernel is None:
+            self._sense_kernel = specialised(_contact.sense, *args, True)
+        return args
 
     def _resense(self) -> None:
         """The contact at the state as it is now (after a reset, a new tool or surface)."""
         self._touching = False
-        self.contact_force[:] = 0.0
-        self._tau_contact[:] = 0.0
-        self._surface_force[:] = 0.0
+        self._sensed[:] = 0.0
+        self._surfaces.rows[:, _contact.FORCE] = 0.0
         self.force_sensed[:] = self.force
         self.collision = None
+        self._kernel_args = None
         if self._surface_names:
-            self._kernel_args = None
             pin.forwardKinematics(self.model, self.data, self.q)
             self._sense()
 
     def _sense(self) -> None:
         """The contact at the end of a step: the watch, then the tool's force when near.
 
-        The watch (:func:`_contact.watch`) reads the joints' placements of the last
+        The watch (:func:`_contact.sense`) reads the joints' placements of the last
         integration step; only when the tool point is within the skin of a surface, or was
-        touching one, are the kinematics computed at the state and the force evaluated
-        (:func:`_contact.tool_contact`).
+        touching one, are the kinematics computed at the state and the force evaluated.
         """
         args = self._kernel_args
         if args is None:
             args = self._kernel_args = self._arguments()
-        found = self._watch(*args[0])
+        kernel = self._sense_kernel
+        if self._touching:
+            pin.computeJointJacobians(self.model, self.data, self.q)
+            found = kernel(*args, True)
+        else:
+            found = kernel(*args, False)
+            if found & _contact.NEAR:
+                pin.computeJointJacobians(self.model, self.data, self.q)
+                found = kernel(*args, True)
+        self._touching = bool(found & _contact.TOUCHING)
         if found & _contact.COLLIDING:
-            depth, link, surface = self._collision
+            depth, link, surface = self._scratch[int(self._settings[_contact.FRAMES]) + 2, 0:3]
             self.collision = LinkCollision(self._link_names[int(link)],
                                            self._surface_names[int(surface)], float(depth))
         elif self.collision is not None:
             self.collision = None
-        if found & _contact.NEAR or self._touching:
-            pin.computeJointJacobians(self.model, self.data, self.q)
-            self._touching = self._contact(*args[1]) > 0
 
     def step(self, tau: np.ndarray) -> None:
         """Apply ``tau`` (n,) [N m] for one servo period, saturated at the torque limits.

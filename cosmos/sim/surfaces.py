@@ -3,7 +3,8 @@
 A surface is a plane (the half-space behind it), a box or a sphere, with a contact
 STIFFNESS [N/m] and a FRICTION coefficient. Its row (:data:`cosmos.sim._contact.SURFACE_ROW`
 floats) is its shape as an obstacle row of :mod:`cosmos.control.shapes`, whose signed
-distance the contact kernels reuse, then its stiffness, damping and friction.
+distance the contact kernels reuse, then its stiffness, damping and friction, and the
+magnitude of its force on the tool, which the kernel writes.
 """
 
 from __future__ import annotations
