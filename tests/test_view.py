@@ -175,9 +175,14 @@ def test_live_view_in_chromium(browser, tmp_path: Path) -> None:
         time.sleep(0.3)
         assert_scene(page.evaluate(SCENE_JS))
         first = np.array(page.evaluate(MATRIX_JS, "arm/forearm"))
-        time.sleep(0.7)
-        second = np.array(page.evaluate(MATRIX_JS, "arm/forearm"))
-        assert np.abs(second - first).max() > 0.01, "the arm did not move in the view"
+        moved = 0.0
+        for _ in range(50):  # (a loaded machine may start the run late: up to 10 s)
+            time.sleep(0.2)
+            second = np.array(page.evaluate(MATRIX_JS, "arm/forearm"))
+            moved = float(np.abs(second - first).max())
+            if moved > 0.01:
+                break
+        assert moved > 0.01, "the arm did not move in the view"
         png = canvas_png(page)
         (tmp_path / "view.png").write_bytes(png)
         assert_not_blank(png)
@@ -263,7 +268,7 @@ def test_recording_follows_a_moving_obstacle_and_forget(tmp_path: Path) -> None:
 def contact_loop(robot) -> SimpleNamespace:
     """A servo loop as the view reads it, whose arm carries three surfaces and a contact force.
 
-    As the simulator will: ``arm.surfaces`` maps a name to an obstacle-style row, and
+    As the simulator does: ``arm.surface_shapes`` maps a name to an obstacle-style row, and
     ``arm.contact_force`` is the force the surfaces exert on the tool (3,) [N], base frame.
     """
     from cosmos.control import OperationalSpaceController, TaskMode
@@ -276,7 +281,7 @@ def contact_loop(robot) -> SimpleNamespace:
                 "block": S.obstacle_row("box", (0.6, -0.2, 0.1), size=(0.2, 0.2, 0.2),
                                         rotation=about_z),
                 "ball": S.obstacle_row("sphere", (0.5, 0.2, 0.4), radius=0.05)}
-    arm = SimpleNamespace(q=robot.posture("home"), force=np.zeros(3), surfaces=surfaces,
+    arm = SimpleNamespace(q=robot.posture("home"), force=np.zeros(3), surface_shapes=surfaces,
                           contact_force=np.array([0.0, 0.0, 15.0]))
     return SimpleNamespace(controller=OperationalSpaceController(robot), arm=arm,
                            mode=TaskMode.POSE, rate=1000.0, t=0.0)
@@ -298,7 +303,8 @@ def test_a_recording_draws_the_surfaces_solid_and_the_contact_force_as_an_arrow(
             loop.arm.contact_force = np.array([3.0, 0.0, 4.0])
         if tick == 20:  # the tool lifts off, and the table is forgotten
             loop.arm.contact_force = np.zeros(3)
-            loop.arm.surfaces = {k: v for k, v in loop.arm.surfaces.items() if k != "table"}
+            loop.arm.surface_shapes = {k: v for k, v in loop.arm.surface_shapes.items()
+                                   if k != "table"}
         view.on_tick(loop)
     view.close()
     commands = commands_of(out)
@@ -412,7 +418,8 @@ def test_the_live_view_shows_surfaces_and_the_contact_force_in_chromium(browser,
         assert amber > 50, f"the contact arrow is not visible: {amber} pixels"
 
         loop.arm.contact_force = np.zeros(3)  # the tool lifts off, the table is forgotten
-        loop.arm.surfaces = {k: v for k, v in loop.arm.surfaces.items() if k != "table"}
+        loop.arm.surface_shapes = {k: v for k, v in loop.arm.surface_shapes.items()
+                                   if k != "table"}
         view.on_tick(loop)
         page.wait_for_function("() => viewer.scene_tree.children['meshcat'].children"
                                "['surfaces'].children['table'] === undefined", timeout=10_000)

@@ -61,7 +61,7 @@ viewer inlined: the file replays in a browser from disk, with no server (about 1
 it the viewer's script, plus some 40 kB per simulated second).
 
 The simulator's surfaces and contact force are read in :meth:`View._frame` from the arm
-(``loop.arm.surfaces``: name -> an obstacle-style row of :mod:`cosmos.control.shapes`;
+(``loop.arm.surface_shapes``: name -> an obstacle-style row of :mod:`cosmos.control.shapes`;
 ``loop.arm.contact_force``: (3,) [N], base frame); an arm without them draws none.
 """
 
@@ -1184,7 +1184,7 @@ class View:
                   self._shaft, self._head)
         # the simulator's surfaces {name: obstacle-style row} and the force they exert on the
         # tool (3,) [N], base frame: read where the simulator keeps them
-        surfaces = getattr(loop.arm, "surfaces", None) or {}
+        surfaces = getattr(loop.arm, "surface_shapes", None) or {}
         contact = getattr(loop.arm, "contact_force", None)
         touching = contact is not None and bool(np.any(contact))
         shown[self._contact_path] = touching

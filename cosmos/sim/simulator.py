@@ -31,6 +31,7 @@ import pinocchio as pin
 
 from cosmos import _checks
 from cosmos._compiled import specialised
+from cosmos.control import shapes
 from cosmos.errors import ArgumentError, SimulationError
 from cosmos.robot import Robot
 from cosmos.sim import _contact, _integrate
@@ -258,6 +259,15 @@ class Simulator:
     def surfaces(self) -> list[str]:
         """The surfaces' names, in the order they were added."""
         return list(self._surface_names)
+
+    @property
+    def surface_shapes(self) -> dict[str, np.ndarray]:
+        """Each surface's shape (an obstacle row of :mod:`cosmos.control.shapes`), by name.
+
+        In the order they were added; views of the rows, for a view to draw, not to change.
+        """
+        rows = self._surfaces.rows
+        return {name: rows[i, :shapes.ROW] for i, name in enumerate(self._surface_names)}
 
     def surface(self, name: str) -> np.ndarray:
         """A copy of surface ``name``'s row (:mod:`cosmos.sim.surfaces`, for a view to draw)."""
