@@ -28,14 +28,17 @@ from cosmos.control._linalg import (
     cholesky_solve,
     cholesky_solve_vector,
     eigh_into,
+    least_norm,
 )
 
 #: Status of a tick: :func:`end_effector_dynamics` returns REGULAR, CAPPED or NOT_POSITIVE; a
-#: whole tick (:func:`packed_tick`) adds the flags LIMITED and STRAYED to REGULAR or CAPPED.
+#: whole tick (:func:`packed_tick`) adds the flags LIMITED, SLOWED and STRAYED to REGULAR or
+#: CAPPED.
 REGULAR = 0  # the exact inverse of J A^-1 J^T was used
 CAPPED = 1  # near a singularity: some effective inertia was capped
 LIMITED = 2  # the command was brought within the joints' rate or torque limits
 STRAYED = 4  # complying, and the tool off the constraint where the arm cannot hold it
+SLOWED = 8  # complying: the free directions gave way to the joints' limits, the others kept
 NOT_POSITIVE = -1  # A is not positive definite (the model or the state is broken)
 
 
@@ -404,7 +407,9 @@ def limit_command(A, b_minus_g, J, Lam, F_m, scale, m, dq, rate, torque, period,
     r"""Bring the torques ``tau`` (n,) within the joints' rate and torque limits; True if it did.
 
     Where the law's command is within the limits it is left as it is, and the decoupling holds
-    exactly. Otherwise, in three steps:
+    exactly. Complying, :func:`slow_free_directions` runs first, and this is the last safeguard,
+    for what the free directions alone could not bring within the limits. Otherwise, in three
+    steps:
 
     1. Torques over ``torque``: near a singularity (:math:`\|\tilde\Lambda\|_F` over
        :data:`_SHED_FROM`) :math:`J^T \Lambda F_m` is split along the eigenvectors :math:`v_i`
@@ -488,6 +493,166 @@ def limit_command(A, b_minus_g, J, Lam, F_m, scale, m, dq, rate, torque, period,
     return limited
 
 
+#: The relative slack [-] by which the free directions keep the joints inside their rate limits,
+#: so that :func:`limit_command`'s clamp, after them, finds nothing to do.
+_INSIDE = 1e-6
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _residual(projector, basis, r, j):
+    r"""Column ``j`` of :math:`I - \Omega_n` less its parts along the first ``r`` basis rows."""
+    x = (1.0 if j == 0 else 0.0) - projector[0, j]
+    y = (1.0 if j == 1 else 0.0) - projector[1, j]
+    z = (1.0 if j == 2 else 0.0) - projector[2, j]
+    for s in range(r):
+        dot = basis[s, 0] * x + basis[s, 1] * y + basis[s, 2] * z
+        x, y, z = x - dot * basis[s, 0], y - dot * basis[s, 1], z - dot * basis[s, 2]
+    return x, y, z
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def free_basis(projector, basis):
+    r"""An orthonormal basis of the free directions, the complement of :math:`\Omega_n`.
+
+    Gram-Schmidt on the columns of :math:`I - \Omega_n`, the longest residual first.
+
+    Args:
+        projector: :math:`\Omega_n` (3, 3), the projector onto the constraint's normal
+            directions (:func:`cosmos.control.geometry.constrain`).
+        basis: output (2, 3): the basis vectors, as rows.
+
+    Returns:
+        The number of free directions, :math:`3 - \operatorname{tr} \Omega_n` (a line and a
+        circle have one, a plane and a sphere two).
+    """
+    d = int(round(3.0 - projector[0, 0] - projector[1, 1] - projector[2, 2]))
+    d = min(max(d, 0), 2)
+    for r in range(d):
+        best, size = 0, -1.0
+        for j in range(3):
+            x, y, z = _residual(projector, basis, r, j)
+            if x * x + y * y + z * z > size:
+                best, size = j, x * x + y * y + z * z
+        x, y, z = _residual(projector, basis, r, best)
+        norm = math.sqrt(size)
+        basis[r, 0], basis[r, 1], basis[r, 2] = x / norm, y / norm, z / norm
+    return d
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _within_rates(dq, qdd, rate, period, n):
+    """Whether every ``|dq[k] + period qdd[k]|`` is within ``rate[k]``."""
+    for k in range(n):
+        if abs(dq[k] + period * qdd[k]) > rate[k]:
+            return False
+    return True
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def slow_free_directions(A, b_minus_g, J, Lam, F_m, projector, m, dq, rate, torque, period,
+                         tau, LA, qdd, basis, H, G, rows, c, n):
+    r"""Complying, bring the command within the joints' limits by the free directions alone.
+
+    The free directions of a compliance have no set-point: their part of :math:`F_m` only
+    damps them. Where the law's command would take a joint past its rate limit one servo
+    period ahead, or a torque past its limit, that part is changed by the least acceleration
+    that keeps every joint within its limits, and the directions normal to the constraint and
+    the orientation keep their decoupled command. With :math:`U` (3, d) an orthonormal basis
+    of the free directions (:func:`free_basis`), a change :math:`F_{m,v} \to F_{m,v} + U c`
+    of the linear part changes the torques by :math:`H c` and the predicted joint
+    accelerations :math:`\ddot q = A^{-1}(\Gamma - (b - g))` by :math:`G c`,
+
+    .. math:: H = J^T \Lambda_{:, v} U \quad (n, d), \qquad G = A^{-1} H = \bar J_{:, v} U,
+
+    and the task's acceleration (eq. 17, :math:`\ddot x = F_m` where :math:`\Lambda` is not
+    capped) by :math:`U c` in the free directions only. ``c`` is the least-norm point of
+
+    .. math:: |\dot q_k + T (\ddot q_k + G_k c)| \le r_k, \qquad
+        |\Gamma_k + H_k c| \le 0.999\, \Gamma_{\max, k}, \qquad k = 1 \dots n,
+
+    a polygon in ``c`` (:func:`cosmos.control._linalg.least_norm`). Where it is empty the
+    free directions alone cannot keep the arm within its limits: ``c`` then meets the rate
+    limits alone if it can (else it is 0), and :func:`limit_command`, after this, changes the
+    rest of the command.
+
+    Args:
+        A: joint-space kinetic energy matrix (n, n).
+        b_minus_g: :math:`b - g` (n,).
+        J: basic Jacobian (6, n).
+        Lam: the task inertia the law used (6, 6), leading (m, m).
+        F_m: the law's input (6,), leading m; its linear part is changed in place.
+        projector: :math:`\Omega_n` (3, 3) at this tick.
+        m: task size (6 or 3).
+        dq: joint rates (n,) [rad/s].
+        rate: the joints' rate limits (n,) [rad/s].
+        torque: their torque limits (n,) [N m].
+        period: the servo period [s].
+        tau: the torques (n,) [N m], changed in place.
+        LA: the Cholesky factor of A (n, n).
+        qdd: scratch (n,).
+        basis: scratch (2, 3).
+        H: scratch (2, n).
+        G: scratch (2, n).
+        rows: scratch (3, 4 n).
+        c: scratch (2,).
+        n: the number of joints.
+
+    Returns:
+        0 if the command was within the limits (and is left as it is), :data:`SLOWED` if the
+        free directions brought it within them, :data:`LIMITED` if they could not.
+    """
+    for k in range(n):
+        qdd[k] = tau[k] - b_minus_g[k]
+    cholesky_solve_vector(LA, n, qdd, qdd)
+    if _within_rates(dq, qdd, rate, period, n) and not _over(tau, torque, n):
+        return 0
+    d = free_basis(projector, basis)
+    if d == 0:
+        return LIMITED
+    for r in range(d):
+        w = rows[2]  # (scratch until the rows are written) Lambda_{:, v} u_r, (m,)
+        for i in range(m):
+            w[i] = Lam[i, 0] * basis[r, 0] + Lam[i, 1] * basis[r, 1] + Lam[i, 2] * basis[r, 2]
+        for k in range(n):
+            s = 0.0
+            for i in range(m):
+                s += J[i, k] * w[i]
+            H[r, k] = s
+        cholesky_solve_vector(LA, n, H[r], G[r])
+    # The rows a . c <= b, each divided by its limit: the rates first, then the torques.
+    for k in range(n):
+        inside = rate[k] * (1.0 - _INSIDE)
+        ahead = dq[k] + period * qdd[k]
+        for r in range(2):
+            a = period * G[r, k] / rate[k] if r < d else 0.0
+            rows[r, k], rows[r, n + k] = a, -a
+        rows[2, k] = (inside - ahead) / rate[k]
+        rows[2, n + k] = (inside + ahead) / rate[k]
+        bound = _FILL * torque[k]
+        finite = bound < math.inf
+        for r in range(2):
+            a = H[r, k] / bound if r < d and finite else 0.0
+            rows[r, 2 * n + k], rows[r, 3 * n + k] = a, -a
+        rows[2, 2 * n + k] = (bound - tau[k]) / bound if finite else 1.0
+        rows[2, 3 * n + k] = (bound + tau[k]) / bound if finite else 1.0
+    status = SLOWED
+    if not least_norm(rows, 4 * n, d, c):
+        status = LIMITED
+        if not least_norm(rows, 2 * n, d, c):
+            return LIMITED
+    for k in range(n):
+        s = 0.0
+        for r in range(d):
+            s += H[r, k] * c[r]
+        tau[k] += s
+    for i in range(3):
+        s = 0.0
+        for r in range(d):
+            s += basis[r, i] * c[r]
+        F_m[i] += s
+    return status
+
+
 @numba.njit(cache=True, nogil=True)
 def joint_law(A, b_minus_g, q, dq, joints, kp, kv, tau, u):
     r"""Computed torque in joint space, :math:`\Gamma = A(\ddot q_d - K_p e - K_v \dot e) + b - g`.
@@ -534,7 +699,7 @@ _STATE = 33  # the length of the law's state row, the sheet's longest vector
 @numba.njit(cache=True, nogil=True)
 def _shape(n):
     """The shape (rows, width) of a :class:`Workspace`'s sheet for ``n`` joints."""
-    return 66 + 3 * n, max(_STATE, 12, geometry.CONSTRAINT_ROW, n)
+    return 76 + 3 * n, max(_STATE, 12, geometry.CONSTRAINT_ROW, 4 * n)
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -563,6 +728,17 @@ def _views(sheet, n):
             sheet[at + 13, 0:n])
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _free_views(sheet, n):
+    """The scratch of :func:`slow_free_directions` in a :class:`Workspace`'s ``sheet``.
+
+    basis (2, 3), H (2, n), G (2, n), rows (3, 4 n), c (2,).
+    """
+    at = 66 + 3 * n  # (after :func:`_views`' rows)
+    return (sheet[at:at + 2, 0:3], sheet[at + 2:at + 4, 0:n], sheet[at + 4:at + 6, 0:n],
+            sheet[at + 6:at + 9, 0:4 * n], sheet[at + 9, 0:2])
+
+
 class Workspace:
     r"""The arrays a tick reads and writes, allocated once, as views of one buffer.
 
@@ -588,7 +764,8 @@ class Workspace:
         limits: the joint limits (2, n) [rad], lower then upper.
         J, h: the tool point's basic Jacobian (6, n) and :math:`\dot J \dot q` (6,).
         drives: the joints' rate limits [rad/s] and torque limits [N m] (2, n).
-        work: the EEDPs' scratch (:func:`end_effector_dynamics`).
+        work: the EEDPs' scratch (:func:`end_effector_dynamics`); the free directions' is
+            after it (:func:`_free_views`).
     """
 
     def __init__(self, n: int) -> None:
@@ -619,13 +796,14 @@ def _packed(joint_jacobians, joint_jacobians_dot, support, A, b_minus_g, g_hold,
     The tool's J and h, the exact EEDPs (unless ``given``: then Lambda, Jbar, mu and p are an
     approximation's, already in the buffer), the law (:func:`operational_law`), the joint
     limits' potential (:func:`cosmos.control._avoid.joint_limits`) and the joints' rate and
-    torque limits (:func:`limit_command`). Returns the tick's status: REGULAR or CAPPED (REGULAR
-    for given EEDPs), with LIMITED if the limits changed the command and STRAYED if, complying,
-    the tool is off the constraint where the arm may not bring it back (capped at a
-    singularity, or a joint within ``limit_range`` of its range's end, where the limit's
-    potential pushes it off) by more than ``params[HOLD]`` for longer than ``params[HOLD_TIME]``
-    (``params[OFF_FOR]`` counts that time), or by more than :data:`_FAR` times it at once; or
-    NOT_POSITIVE.
+    torque limits (:func:`_limits`: complying, the free directions give way first). Returns
+    the tick's status: REGULAR or CAPPED (REGULAR for given EEDPs), with SLOWED if the free
+    directions gave way to the limits, LIMITED if the rest of the command had to, and STRAYED
+    if, complying, the tool is off the constraint where the arm may not bring it back (capped
+    at a singularity, the command LIMITED, or a joint within ``limit_range`` of its range's
+    end, where the limit's potential pushes it off) by more than ``params[HOLD]`` for longer
+    than ``params[HOLD_TIME]`` (``params[OFF_FOR]`` counts that time), or by more than
+    :data:`_FAR` times it at once; or NOT_POSITIVE.
     """
     (Lam, Jbar, mu, p, state, tau, posture, posture_kp, gains, scale, params, constraint,
      limits, J, h, drives, law_work, work, u0, g0, qdd, part) = _views(buffer, n)
@@ -637,21 +815,20 @@ def _packed(joint_jacobians, joint_jacobians_dot, support, A, b_minus_g, g_hold,
                                        params[MAX_INERTIA], Lam, Jbar, mu, p, work, n)
         if status == NOT_POSITIVE:
             return status
-    LA, _, S, _, a, V = _scratch(work, n, m)
+    LA = _scratch(work, n, m)[0]
     if given and not cholesky(A, n, LA):
         return NOT_POSITIVE
     operational_law(A, b_minus_g, J, h, position, R, q, dq, sp, gains, m, posture, posture_kp,
                     params[NULL_KV], status == CAPPED, Lam, Jbar, mu, p, state, tau,
                     constraint, params[A_MAX], law_work, u0, g0, n)
     _avoid.joint_limits(q, limits, A, params[LIMIT_ETA], params[LIMIT_RANGE], tau, n)
-    if params[A_MAX] == 0.0 and limit_command(
-            A, b_minus_g, J, Lam, state[12:18], scale, m, dq, drives[0], drives[1],
-            params[PERIOD], tau, LA, qdd, part, S, a, V, n):
-        status |= LIMITED  # (with obstacles about, :func:`limit_packed` runs after their push)
+    if params[A_MAX] == 0.0:  # (with obstacles about, :func:`limit_packed` runs after their push)
+        status |= _limits(A, b_minus_g, dq, m, buffer, n)
     if constraint[0] != 0.0:
         off = math.sqrt(state[0] * state[0] + state[1] * state[1] + state[2] * state[2])
         hold = params[HOLD]
-        if off > hold and (status & CAPPED or _near_limit(q, limits, params[LIMIT_RANGE], n)):
+        if off > hold and (status & (CAPPED | LIMITED)
+                           or _near_limit(q, limits, params[LIMIT_RANGE], n)):
             params[OFF_FOR] += params[PERIOD]
             if off > _FAR * hold or params[OFF_FOR] > params[HOLD_TIME]:
                 status |= STRAYED
@@ -660,20 +837,39 @@ def _packed(joint_jacobians, joint_jacobians_dot, support, A, b_minus_g, g_hold,
     return status
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _limits(A, b_minus_g, dq, m, buffer, n):
+    """The joints' limits on the tick's torques: the free directions first, then the rest.
+
+    Complying, :func:`slow_free_directions`; then :func:`limit_command`, the last safeguard,
+    which finds nothing to do where the free directions brought the command within the limits.
+    Returns the flags SLOWED and LIMITED (:func:`slow_free_directions`), or 0.
+    """
+    (Lam, _, _, _, state, tau, _, _, _, scale, params, constraint, _, J, _, drives, law_work,
+     work, _, _, qdd, part) = _views(buffer, n)
+    LA, _, S, _, a, V = _scratch(work, n, m)
+    F_m = state[12:18]
+    status = 0
+    if constraint[0] != 0.0:
+        basis, H, G, rows, c = _free_views(buffer, n)
+        status = slow_free_directions(A, b_minus_g, J, Lam, F_m, law_work[0:3, 0:3], m, dq,
+                                      drives[0], drives[1], params[PERIOD], tau, LA, qdd,
+                                      basis, H, G, rows, c, n)
+    if limit_command(A, b_minus_g, J, Lam, F_m, scale, m, dq, drives[0], drives[1],
+                     params[PERIOD], tau, LA, qdd, part, S, a, V, n):
+        status |= LIMITED
+    return status
+
+
 @numba.njit(cache=True, nogil=True)
 def limit_packed(A, b_minus_g, dq, m, buffer):
-    """:func:`limit_command` on a :class:`Workspace`'s buffer, after its tick of ``m`` coordinates.
+    """The joints' limits (:func:`_limits`) on a :class:`Workspace`'s buffer, after its tick.
 
     With obstacles about the tick leaves the limits out, and the controller calls this once the
     obstacles' repulsion is in the torques, so that the limits bound the whole command (and
-    shed the law's part before the repulsion's). Returns whether it changed the torques.
+    shed the law's part before the repulsion's). Returns the flags SLOWED and LIMITED, or 0.
     """
-    n = dq.size
-    (Lam, _, _, _, state, tau, _, _, _, scale, params, _, _, J, _, drives, _, work, _, _, qdd,
-     part) = _views(buffer, n)
-    LA, _, S, _, a, V = _scratch(work, n, m)
-    return limit_command(A, b_minus_g, J, Lam, state[12:18], scale, m, dq, drives[0],
-                         drives[1], params[PERIOD], tau, LA, qdd, part, S, a, V, n)
+    return _limits(A, b_minus_g, dq, m, buffer, dq.size)
 
 
 @numba.njit(cache=True, nogil=True)

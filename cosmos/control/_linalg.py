@@ -293,3 +293,81 @@ def eigh_into(S, m, a, V):
                     vkp, vkq = V[k, p], V[k, q]
                     V[k, p] = c * vkp - s * vkq
                     V[k, q] = s * vkp + c * vkq
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _satisfies(rows, count, d, x, y, tol):
+    """Whether ``(x, y)`` (``y`` unused if ``d`` is 1) meets every row of :func:`least_norm`."""
+    for i in range(count):
+        s = rows[0, i] * x + (rows[1, i] * y if d == 2 else 0.0)
+        if s > rows[2, i] + tol:
+            return False
+    return True
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def least_norm(rows, count, d, c, tol=1e-9):
+    r"""The least-norm point of a polygon (or an interval), into ``c``; False if it is empty.
+
+    .. math:: c = \arg\min |c|^2 \quad \text{subject to} \quad a_i \cdot c \le b_i,
+        \quad i < \text{count}
+
+    with ``rows[0, i], rows[1, i]`` the two components of :math:`a_i` (only the first for
+    ``d`` = 1) and ``rows[2, i]`` :math:`b_i`, each row of about unit size (``tol`` is the
+    slack allowed). Where the origin is outside, the least-norm point lies on a constraint
+    that the origin breaks (at it, :math:`|c|^2 = -\sum_i \lambda_i b_i`, :math:`\lambda_i
+    \ge 0` on the active ones): it is either the projection of the origin onto such a
+    constraint's line or the vertex of such a line with another; each candidate is checked
+    against every row, and the nearest kept. Up to :math:`N` projections and :math:`N^2`
+    vertices of :math:`N` checks each: a few microseconds for the 24 rows of a six-joint arm.
+
+    Args:
+        rows: (3, >= count): the constraints' rows, as above.
+        count: how many constraints.
+        d: the dimension, 1 or 2.
+        c: output (>= d,).
+        tol: the slack of the checks.
+    """
+    c[0] = 0.0
+    if d == 2:
+        c[1] = 0.0
+    if _satisfies(rows, count, d, 0.0, 0.0, 0.0):
+        return True
+    best, bx, by = math.inf, 0.0, 0.0
+    for i in range(count):
+        b = rows[2, i]
+        if not b < 0.0:
+            continue
+        ax = rows[0, i]
+        ay = rows[1, i] if d == 2 else 0.0
+        aa = ax * ax + ay * ay
+        if aa == 0.0:
+            return False  # 0 <= b, broken whatever c is
+        t = b / aa
+        x, y = t * ax, t * ay
+        if x * x + y * y < best and _satisfies(rows, count, d, x, y, tol):
+            best, bx, by = x * x + y * y, x, y
+    if d == 2:
+        for i in range(count):
+            bi = rows[2, i]
+            if not bi < 0.0:
+                continue
+            ax, ay = rows[0, i], rows[1, i]
+            for j in range(count):
+                bj = rows[2, j]
+                if j == i or (bj < 0.0 and j < i):  # (a pair of broken ones: once)
+                    continue
+                ux, uy = rows[0, j], rows[1, j]
+                det = ax * uy - ay * ux
+                if abs(det) <= 1e-12 * math.sqrt((ax * ax + ay * ay) * (ux * ux + uy * uy)):
+                    continue
+                x = (bi * uy - bj * ay) / det
+                y = (ax * bj - ux * bi) / det
+                if x * x + y * y < best and _satisfies(rows, count, d, x, y, tol):
+                    best, bx, by = x * x + y * y, x, y
+    if best == math.inf:
+        return False
+    c[0] = bx
+    if d == 2:
+        c[1] = by
+    return True

@@ -179,6 +179,7 @@ class OperationalSpaceController:
         limit = np.asarray(self.robot.torque_limit, dtype=float)
         self.torque_limit[:] = np.where(np.isfinite(limit) & (limit > 0.0), limit, np.inf)
         self.limited = False
+        self.slowed = False
         self._t_last = -np.inf  # the clock at the last tick, for the servo period
         self.eta = _checks.positive("eta", eta, allow_zero=True)
         self._attraction = _checks.positive("attraction", attraction)
@@ -346,7 +347,7 @@ class OperationalSpaceController:
                            self.gains.joint_kp, self.gains.joint_kv, self.tau,
                            self._ws.joint_work)
             self.target[:] = setpoint.position
-            self.limited = False
+            self.limited = self.slowed = False
         elif mode is _POSITION:
             if self.source is not None:
                 self.fallbacks += 1  # (the approximations are of a pose task's EEDPs)
@@ -392,6 +393,7 @@ class OperationalSpaceController:
         status = self._kernel(*args)
         eedp.settle(status, m, q)
         self.limited = bool(status & _law.LIMITED)
+        self.slowed = bool(status & _law.SLOWED)
         if status & _law.STRAYED:
             self._let_go(q)
 
@@ -402,6 +404,9 @@ class OperationalSpaceController:
         if self.eedp.capped:
             reasons.append("at a singular configuration of the arm (its inertia along one "
                            "direction over the controller's cap)")
+        if self.limited:
+            reasons.append("its joints at their speed or torque limits, which slowing the free "
+                           "directions could not keep them within")
         ws = self._ws
         for i in range(q.size):
             below, above = q[i] - ws.limits[0, i], ws.limits[1, i] - q[i]
@@ -418,11 +423,13 @@ class OperationalSpaceController:
         args = (eedp.A, eedp.b_minus_g, dq, eedp.m, self._ws.buffer)
         if dq is not self._limit_for:  # new rates: the dispatcher checks their type
             self._limit_for, self._limit = dq, None
-            self.limited = bool(_law.limit_packed(*args))
-            return
-        if self._limit is None:  # the same array again: its compiled function from now on
-            self._limit = specialised(_law.limit_packed, *args)
-        self.limited = bool(self._limit(*args))
+            status = _law.limit_packed(*args)
+        else:
+            if self._limit is None:  # the same array again: its compiled function from now on
+                self._limit = specialised(_law.limit_packed, *args)
+            status = self._limit(*args)
+        self.limited = bool(status & _law.LIMITED)
+        self.slowed = bool(status & _law.SLOWED)
 
     def _avoid(self, t: float) -> None:
         """Add the obstacles' repulsion of every link (section 14)."""
