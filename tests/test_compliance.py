@@ -8,6 +8,7 @@ import re
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 import pytest
 from test_programs import lines_starting, run_program
 
@@ -172,27 +173,112 @@ def elbow_from_straight(trace) -> np.ndarray:
     return np.degrees(np.abs(trace["q3"] - straight))
 
 
-def test_near_the_elbow_singularity_the_tool_comes_back_to_the_plane_and_holds_it(tmp_path):
-    """The push takes the arm to the edge of the workspace, the elbow within a tenth of a
-    degree of straight. Its joints reach their rate limits there (the PUMA's published
-    speeds, 95 % of them) and joint 2 its torque limit braking them: for 0.15 s the tool
-    leaves the plane by up to 4 mm (within the 5 mm at which the controller lets the
-    constraint go), then it is back within 1 mm 0.3 s into the WAIT and held there (the old
-    200 kg cap, 24 deg wide, let it sit 6.4 mm off through the WAIT)."""
-    status, err, trace = run_text(pushed("(0.75, -0.15, 0.30)", wait="WAIT 1 S\nWAIT 2 S"),
-                                  tmp_path)
+def coupling_deflection(trace, rows, force, kp) -> np.ndarray:
+    """The normal (z) deflection [m] a push ``force`` (3,) [N] gives at the rows' postures.
+
+    Under the decoupled law the closed loop is x'' = F_m + Lambda^-1 F_ext (docs/controller.md):
+    a push along the plane accelerates the stiff direction too, by (J A^-1 J^T F_ext)_z, which
+    K_p e balances at e = (J A^-1 J^T F_ext)_z / K_p. From Pinocchio's A and the tool's J at the
+    trace's postures, not the controller's code.
+    """
+    robot = puma560()
+    model, data = robot.model, robot.model.createData()
+    wrench = np.concatenate([force, np.zeros(3)])
+    out = []
+    for k in np.nonzero(rows)[0]:
+        q = np.array([trace[f"q{i}"][k] for i in range(1, robot.nv + 1)])
+        A = pin.crba(model, data, q)
+        A = np.triu(A) + np.triu(A, 1).T
+        pin.framesForwardKinematics(model, data, q)
+        J = pin.computeFrameJacobian(model, data, q, robot.tool_frame, pin.LOCAL_WORLD_ALIGNED)
+        out.append((J @ np.linalg.solve(A, J.T @ wrench))[2] / kp)
+    return np.array(out)
+
+
+def joint_speeds(trace) -> np.ndarray:
+    return np.column_stack([trace[f"dq{i}"] for i in range(1, 7)])
+
+
+EDGE = "(0.75, -0.15, 0.30)"  # the push from here takes the elbow to straight
+
+
+def test_near_the_elbow_singularity_the_stiff_direction_keeps_its_decoupled_response(tmp_path):
+    """The push takes the arm to the edge of the workspace, the elbow to straight. Its joints
+    meet their rate limits there (the PUMA's published speeds, 95 % of them) and joint 2 its
+    torque limit: the free directions give way, the stiff one does not. Under the push the tool
+    is off the plane by the push's own coupling, (J A^-1 J^T F)_z / K_p (2.4-2.9 mm at the
+    default K_p = 400); after it, the off-plane only decays on the decoupled response, within
+    1 mm 0.15 s into the WAIT and never further off than the push left it. (Before the free
+    directions gave way, the joints' clamp took the tool from 0.8 mm at the push's end to
+    4.2 mm off in the WAIT, back within 1 mm 0.21 s into it.)"""
+    status, err, trace = run_text(pushed(EDGE, wait="WAIT 1 S\nWAIT 2 S"), tmp_path)
     assert status == 0, err
-    line, z = trace["line"], trace["z"]
+    line, z, t = trace["line"], trace["z"], trace["t"]
     plane = z[np.nonzero(line == 3)[0][0]]
+    off = np.abs(z - plane)
     elbow = elbow_from_straight(trace)
-    assert elbow[line == 3].min() < 0.5  # the push reached the straight elbow
-    settled = trace["t"] >= trace["t"][np.nonzero(line == 4)[0][0]] + 0.3
-    for wait in (4, 5):
-        rows = line == wait
-        assert elbow[rows].max() < 6.0  # near the singularity through the WAITs (as the
-        # issue's run was, 6 deg from straight)
-        assert np.abs(z[rows] - plane).max() < 5e-3
-        assert np.abs(z[rows & settled] - plane).max() < 1e-3
+    push, wait = line == 3, line == 4
+    assert elbow[push].min() < 0.5  # the push reached the straight elbow
+    # Under the push, after its first 0.2 s (the stiff direction's own rise to the deflection):
+    # the coupling's deflection, nothing more.
+    late = push & (t > t[push][0] + 0.2)
+    expected = coupling_deflection(trace, late, np.array([10.0, 0.0, 0.0]), 400.0)
+    assert 2e-3 < np.abs(expected).min() and np.abs(expected).max() < 3e-3
+    assert np.abs(off[late] - np.abs(expected)).max() < 0.35e-3
+    # The WAIT: never further off than the push left it; within 1 mm from 0.15 s on.
+    left = off[np.nonzero(push)[0][-1]]
+    assert off[wait].max() <= left + 0.05e-3
+    assert off[wait & (t >= t[wait][0] + 0.15)].max() < 1e-3
+    assert off[line == 5].max() < 1e-4  # and held
+    assert elbow[wait | (line == 5)].max() < 6.0  # near the singularity all along
+    # The joints within their speed limits (the model's; the controller keeps 95 % of them,
+    # up to what the push, which it does not know, adds in a servo period).
+    speed = np.abs(joint_speeds(trace)) / puma560().model.velocityLimit
+    assert speed.max() < 0.96
+
+
+class Watch:
+    """An observer: each tick's line, tool height, joint rates, commanded torques, flags, q3."""
+
+    def __init__(self) -> None:
+        self.rows: list[tuple] = []
+
+    def on_tick(self, loop) -> None:
+        c = loop.controller
+        self.rows.append((loop.line, loop.arm.tool_pose().translation[2], *loop.arm.dq, *c.tau,
+                          c.limited, c.slowed, loop.arm.q[2]))
+
+
+def run_watched(source: str) -> np.ndarray:
+    """Run ``source`` on the simulated arm: one :class:`Watch` row per tick (an array)."""
+    from cosmos.interp.interpreter import Interpreter
+    from cosmos.lang.compiler import compile_source
+    from cosmos.session import simulated_loop
+
+    loop = simulated_loop()
+    watch = Watch()
+    loop.observers.append(watch)
+    Interpreter(loop, stdout=io.StringIO()).run(compile_source(source, "prog.cos", 1000.0))
+    return np.array(watch.rows, dtype=float)
+
+
+def test_with_stiffer_gains_the_tool_holds_the_plane_within_1_mm_at_the_straight_elbow():
+    """At K_p = 1600 the push's coupling deflects the stiff direction by 0.6-0.7 mm: the tool
+    is within 1 mm of the plane through the whole push, the straight elbow and both WAITs. The
+    joints meet their limits there, and at every such tick the free directions gave way alone
+    (the command never LIMITED, the stiff directions never changed); the joint rates and the
+    commanded torques stay within the arm's limits."""
+    rows = run_watched("GAINS KP 1600\n" + pushed(EDGE, wait="WAIT 1 S\nWAIT 2 S"))
+    robot = puma560()
+    line, z, dq, tau = rows[:, 0], rows[:, 1], rows[:, 2:8], rows[:, 8:14]
+    limited, slowed = rows[:, 14].astype(bool), rows[:, 15].astype(bool)
+    push, after = line == 4, line >= 4  # the push, and from it on
+    plane = z[np.nonzero(push)[0][0]]
+    assert elbow_from_straight({"q3": rows[:, 16]})[push].min() < 0.5
+    assert np.abs(z[after] - plane).max() < 1e-3
+    assert slowed[push].sum() > 50 and not limited[after].any()
+    assert np.all(np.abs(dq) <= robot.model.velocityLimit)
+    assert np.all(np.abs(tau) <= robot.torque_limit)
 
 
 def test_where_the_arm_cannot_hold_the_plane_the_program_stops_naming_the_line(tmp_path):

@@ -363,3 +363,98 @@ def test_bad_limits_and_dampings_name_the_argument(build, words):
     with pytest.raises(ArgumentError) as info:
         build()
     assert words in str(info.value)
+
+
+# -- complying at the joints' limits: the free directions give way ----------------------------
+
+def feasible(rows, c, tol=1e-9):
+    return np.all(rows[0] * c[0] + rows[1] * c[1] <= rows[2] + tol)
+
+
+def test_least_norm_finds_the_nearest_point_of_a_polygon_and_says_when_there_is_none():
+    """Checked against a grid (no feasible grid point is nearer the origin) and by its KKT
+    conditions (c = -sum lambda_i a_i over the active rows, lambda >= 0)."""
+    from cosmos.control._linalg import least_norm
+
+    rng = np.random.default_rng(12)
+    grid = np.stack(np.meshgrid(np.linspace(-3, 3, 301), np.linspace(-3, 3, 301)), -1)
+    grid = grid.reshape(-1, 2)
+    found = empty = 0
+    for _ in range(150):
+        count = int(rng.integers(1, 12))
+        rows = np.zeros((3, 24))
+        angle = rng.uniform(0, 2 * np.pi, count)
+        rows[0, :count], rows[1, :count] = np.cos(angle), np.sin(angle)
+        rows[2, :count] = rng.uniform(-1.5, 1.0, count)
+        c = np.zeros(2)
+        ok = least_norm(rows, count, 2, c)
+        inside = np.all(grid @ rows[:2, :count] <= rows[2, :count], axis=1)
+        if not ok:
+            empty += 1
+            assert not inside.any()
+            continue
+        found += 1
+        assert feasible(rows[:, :count], c)
+        if inside.any():
+            assert np.linalg.norm(c) <= np.linalg.norm(grid[inside], axis=1).min() + 1e-9
+        active = np.abs(rows[:2, :count].T @ c - rows[2, :count]) < 1e-7
+        if np.linalg.norm(c) > 0.0:
+            lam, *_ = np.linalg.lstsq(rows[:2, :count][:, active], -c, rcond=None)
+            assert np.all(lam >= -1e-9)
+            np.testing.assert_allclose(rows[:2, :count][:, active] @ lam, -c, atol=1e-9)
+    assert found > 30 and empty > 10
+    # One dimension: an interval; and two rows that no point meets.
+    rows = np.array([[1.0, -1.0], [0.0, 0.0], [-0.5, 2.0]])
+    c = np.zeros(2)
+    assert least_norm(rows, 2, 1, c) and c[0] == -0.5
+    rows[2] = [-0.5, -1.0]
+    assert not least_norm(rows, 2, 1, c)
+
+
+def test_at_the_joints_limits_the_free_directions_give_way_and_the_stiff_ones_keep_their_command():
+    """Random arms (A, J, b - g, the exact Lambda), complying in a plane: a command over the
+    rate or torque limits is brought within them by changing the task's acceleration along the
+    plane only; its normal and its orientation accelerations are the law's."""
+    from cosmos.control import _law
+
+    rng = np.random.default_rng(7)
+    period, slowed, limited = 1e-3, 0, 0
+    for _ in range(300):
+        M = rng.normal(size=(6, 6))
+        A = M @ M.T + np.eye(6)
+        J = rng.normal(size=(6, 6))
+        Lam = np.linalg.inv(J @ np.linalg.solve(A, J.T))
+        normal = rng.normal(size=3)
+        normal /= np.linalg.norm(normal)
+        projector = np.outer(normal, normal)
+        F_m = rng.normal(size=6) * 5.0
+        bg = rng.normal(size=6) * 2.0
+        dq = rng.uniform(-2.0, 2.0, 6)
+        tau = J.T @ (Lam @ F_m) + bg
+        rate = np.full(6, 2.5)
+        torque = np.maximum(np.abs(tau) * rng.uniform(0.7, 1.5, 6), np.abs(bg) * 1.2 + 0.1)
+        out, F_out = tau.copy(), F_m.copy()
+        scratch = (np.empty(6), np.empty((2, 3)), np.empty((2, 6)), np.empty((2, 6)),
+                   np.empty((3, 24)), np.empty(2))
+        status = _law.slow_free_directions(A, bg, J, Lam, F_out, projector, 6, dq, rate, torque,
+                                           period, out, np.linalg.cholesky(A), *scratch, 6)
+        qdd_before = np.linalg.solve(A, tau - bg)
+        within = np.all(np.abs(dq + period * qdd_before) <= rate) and np.all(
+            np.abs(tau) <= torque)
+        if within:
+            assert status == 0 and np.array_equal(out, tau)
+            continue
+        if status == _law.LIMITED:
+            limited += 1
+            continue
+        assert status == _law.SLOWED
+        slowed += 1
+        qdd = np.linalg.solve(A, out - bg)
+        assert np.all(np.abs(dq + period * qdd) <= rate)
+        assert np.all(np.abs(out) <= torque)
+        change = J @ (qdd - qdd_before)  # the task's acceleration change (h is the same)
+        assert abs(change[:3] @ normal) < 1e-8 * (1.0 + np.linalg.norm(change))
+        assert np.linalg.norm(change[3:]) < 1e-8 * (1.0 + np.linalg.norm(change))
+        np.testing.assert_allclose(change[:3], (F_out - F_m)[:3], atol=1e-8)
+        assert np.array_equal(F_out[3:], F_m[3:])
+    assert slowed > 50 and limited > 10

@@ -38,8 +38,12 @@ position set-point is the constraint's point nearest to the tool at every tick, 
 selection acts on :math:`F_m` inside :math:`\Lambda F_m + \mu - p`: the directions normal to
 the constraint are servoed (with the acceleration that keeps the tool on a curved constraint
 as feed-forward), the tangent ones only damped, at the constraint row's damping (COMPLY's
-DAMPING). The orientation stays servoed. Where the arm cannot keep the tool on the constraint
-(at a singularity, near a joint's limit) :meth:`OperationalSpaceController.command` lets it go
+DAMPING). The orientation stays servoed. Where the command would take a joint past its rate or
+torque limit, the free directions give way first (:func:`cosmos.control._law.slow_free_directions`:
+the least change of their acceleration that keeps every joint within its limits; :attr:`slowed`
+says when), so that the stiff ones keep their decoupled command. Where the arm cannot keep the
+tool on the constraint (at a singularity, at limits the free directions cannot meet alone, near
+a joint's limit) :meth:`OperationalSpaceController.command` lets it go
 and raises :class:`ComplianceLost`.
 
 Obstacles (section 14) and joint limits add the repulsion of their potential fields
@@ -143,6 +147,8 @@ class OperationalSpaceController:
         clearances: each link's clearance to each obstacle (links, obstacles) [m].
         limited: whether the last tick's command was brought within the joints' rate or
             torque limits (then the decoupling did not hold at that tick).
+        slowed: whether, complying, the last tick's free directions were slowed (or sped up)
+            to keep the joints within those limits, the stiff directions' command kept.
         joint_rate: the joints' rate limits (n,) [rad/s].
         torque_limit: the torque limits (n,) [N m] the command is kept within.
     """
