@@ -548,7 +548,7 @@ def _within_rates(dq, qdd, rate, period, n):
     return True
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@numba.njit(cache=True, nogil=True)
 def slow_free_directions(A, b_minus_g, J, Lam, F_m, projector, m, dq, rate, torque, period,
                          tau, LA, qdd, basis, H, G, rows, c, n):
     r"""Complying, bring the command within the joints' limits by the free directions alone.
@@ -570,7 +570,9 @@ def slow_free_directions(A, b_minus_g, J, Lam, F_m, projector, m, dq, rate, torq
     .. math:: |\dot q_k + T (\ddot q_k + G_k c)| \le r_k, \qquad
         |\Gamma_k + H_k c| \le 0.999\, \Gamma_{\max, k}, \qquad k = 1 \dots n,
 
-    a polygon in ``c`` (:func:`cosmos.control._linalg.least_norm`). Where it is empty the
+    a polygon in ``c`` (:func:`cosmos.control._linalg.least_norm`). (Called, not inlined, by
+    the tick: it runs on complying ticks only, and inlined it makes every tick's code longer,
+    about 3 % slower here.) Where it is empty the
     free directions alone cannot keep the arm within its limits: ``c`` then meets the rate
     limits alone if it can (else it is 0), and :func:`limit_command`, after this, changes the
     rest of the command.

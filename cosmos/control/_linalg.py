@@ -305,7 +305,7 @@ def _satisfies(rows, count, d, x, y, tol):
     return True
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@numba.njit(cache=True, nogil=True)
 def least_norm(rows, count, d, c, tol=1e-9):
     r"""The least-norm point of a polygon (or an interval), into ``c``; False if it is empty.
 
