@@ -38,8 +38,12 @@ position set-point is the constraint's point nearest to the tool at every tick, 
 selection acts on :math:`F_m` inside :math:`\Lambda F_m + \mu - p`: the directions normal to
 the constraint are servoed (with the acceleration that keeps the tool on a curved constraint
 as feed-forward), the tangent ones only damped, at the constraint row's damping (COMPLY's
-DAMPING). The orientation stays servoed. Where the arm cannot keep the tool on the constraint
-(at a singularity, near a joint's limit) :meth:`OperationalSpaceController.command` lets it go
+DAMPING). The orientation stays servoed. Where the command would take a joint past its rate or
+torque limit, the free directions give way first (:func:`cosmos.control._law.slow_free_directions`:
+the least change of their acceleration that keeps every joint within its limits; :attr:`slowed`
+says when), so that the stiff ones keep their decoupled command. Where the arm cannot keep the
+tool on the constraint (at a singularity, at limits the free directions cannot meet alone, near
+a joint's limit) :meth:`OperationalSpaceController.command` lets it go
 and raises :class:`ComplianceLost`.
 
 Obstacles (section 14) and joint limits add the repulsion of their potential fields
@@ -143,6 +147,8 @@ class OperationalSpaceController:
         clearances: each link's clearance to each obstacle (links, obstacles) [m].
         limited: whether the last tick's command was brought within the joints' rate or
             torque limits (then the decoupling did not hold at that tick).
+        slowed: whether, complying, the last tick's free directions were slowed (or sped up)
+            to keep the joints within those limits, the stiff directions' command kept.
         joint_rate: the joints' rate limits (n,) [rad/s].
         torque_limit: the torque limits (n,) [N m] the command is kept within.
         force_sensed: the wrist force sensor's reading handed to the last tick (3,) [N]:
@@ -181,6 +187,7 @@ class OperationalSpaceController:
         limit = np.asarray(self.robot.torque_limit, dtype=float)
         self.torque_limit[:] = np.where(np.isfinite(limit) & (limit > 0.0), limit, np.inf)
         self.limited = False
+        self.slowed = False
         self._t_last = -np.inf  # the clock at the last tick, for the servo period
         self.eta = _checks.positive("eta", eta, allow_zero=True)
         self._attraction = _checks.positive("attraction", attraction)
@@ -354,7 +361,7 @@ class OperationalSpaceController:
                            self.gains.joint_kp, self.gains.joint_kv, self.tau,
                            self._ws.joint_work)
             self.target[:] = setpoint.position
-            self.limited = False
+            self.limited = self.slowed = False
         elif mode is _POSITION:
             if self.source is not None:
                 self.fallbacks += 1  # (the approximations are of a pose task's EEDPs)
@@ -400,6 +407,7 @@ class OperationalSpaceController:
         status = self._kernel(*args)
         eedp.settle(status, m, q)
         self.limited = bool(status & _law.LIMITED)
+        self.slowed = bool(status & _law.SLOWED)
         if status & _law.STRAYED:
             self._let_go(q)
 
@@ -410,6 +418,9 @@ class OperationalSpaceController:
         if self.eedp.capped:
             reasons.append("at a singular configuration of the arm (its inertia along one "
                            "direction over the controller's cap)")
+        if self.limited:
+            reasons.append("its joints at their speed or torque limits, which slowing the free "
+                           "directions could not keep them within")
         ws = self._ws
         for i in range(q.size):
             below, above = q[i] - ws.limits[0, i], ws.limits[1, i] - q[i]
@@ -426,11 +437,13 @@ class OperationalSpaceController:
         args = (eedp.A, eedp.b_minus_g, dq, eedp.m, self._ws.buffer)
         if dq is not self._limit_for:  # new rates: the dispatcher checks their type
             self._limit_for, self._limit = dq, None
-            self.limited = bool(_law.limit_packed(*args))
-            return
-        if self._limit is None:  # the same array again: its compiled function from now on
-            self._limit = specialised(_law.limit_packed, *args)
-        self.limited = bool(self._limit(*args))
+            status = _law.limit_packed(*args)
+        else:
+            if self._limit is None:  # the same array again: its compiled function from now on
+                self._limit = specialised(_law.limit_packed, *args)
+            status = self._limit(*args)
+        self.limited = bool(status & _law.LIMITED)
+        self.slowed = bool(status & _law.SLOWED)
 
     def _avoid(self, t: float) -> None:
         """Add the obstacles' repulsion of every link (section 14)."""
