@@ -264,7 +264,7 @@ def test_tool_offsets_move_the_held_point():
     plan = plan_of("MOVE JOINTS (0, 45, -180, 0, -45, 0)\nTOOL (0, 0, 0.1)\n"
                    "MOVE BY (0, 0, -0.05)\n")
     # Tool pointing down: the tool point is 0.1 m below the flange.
-    assert plan.steps[1].offset.tolist() == [0.0, 0.0, 0.1]
+    assert plan.steps[1].offset == (0.0, 0.0, 0.1)
     assert plan.steps[2].checked
 
 

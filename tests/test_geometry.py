@@ -45,6 +45,28 @@ def inside_by_definition(kind, row, p):
 
 
 @pytest.mark.parametrize("kind", list(OBSTACLES))
+def test_the_compiler_s_distance_is_the_kernel_s(kind):
+    # shapes.distance_to (plain Python, for the compiler's check of a target) computes what the
+    # compiled kernel does, near the surface too (within 1e-15 m: the kernel's fastmath may
+    # group the sums differently), and its row is obstacle_row's.
+    row = OBSTACLES[kind]
+    values = shapes.obstacle_values(kind, row[shapes.ORIGIN].tolist(),
+                                    axis=row[shapes.AXIS].tolist(), margin=0.10,
+                                    radius=row[shapes.RADIUS], length=row[shapes.LENGTH],
+                                    angle=row[shapes.ANGLE], size=(2 * row[shapes.HALF]).tolist(),
+                                    rotation=row[shapes.ROTATION].reshape(3, 3).tolist())
+    assert np.array_equal(values, row)
+    rng = np.random.default_rng(11)
+    centre = row[shapes.ORIGIN] + (0.15 * row[shapes.AXIS] if kind in ("cylinder", "cone")
+                                   else 0.0)
+    for scale in (0.4, 0.02):
+        for _ in range(300):
+            p = centre + rng.uniform(-scale, scale, 3)
+            assert shapes.distance_to(values, tuple(p)) == pytest.approx(
+                G.signed_distance(row, p)[0], rel=0.0, abs=1e-15)
+
+
+@pytest.mark.parametrize("kind", list(OBSTACLES))
 def test_distance_sign_and_gradient(kind):
     row = OBSTACLES[kind]
     rng = np.random.default_rng(3)

@@ -103,3 +103,30 @@ def test_print_shows_the_home_pose_canonically_and_never_negative_zero():
     flipped = ori.quat_from_rpy(np.pi, 0.0, 0.0)
     for q in (flipped, -flipped, ori.quat_from_matrix(np.diag([1.0, -1.0, -1.0]))):
         assert format_value(Pose(position, q)).endswith("RPY (180.0000, 0.0000, 0.0000)")
+
+
+def test_the_compiler_s_tuple_arithmetic_agrees_with_the_arrays():
+    # cosmos.lang.vectors does on tuples, for the compiler, what this module does on arrays.
+    from cosmos.lang import vectors as V
+
+    rng = np.random.default_rng(7)
+    for R in random_rotations(200, seed=5):
+        q = ori.quat_from_matrix(R)
+        assert np.allclose(V.quat_from_matrix(R.tolist()), q, rtol=0.0, atol=1e-15)
+        assert np.allclose(V.matrix_from_quat(tuple(q)), ori.matrix_from_quat(q), rtol=0.0,
+                           atol=1e-15)
+        roll, pitch, yaw = rng.uniform(-4.0, 4.0, 3)
+        assert np.allclose(V.quat_from_rpy(roll, pitch, yaw), ori.quat_from_rpy(roll, pitch, yaw),
+                           rtol=0.0, atol=1e-15)
+        v = rng.normal(size=3) * 10.0 ** rng.integers(-300, 300)
+        assert V.norm(tuple(v)) == pytest.approx(np.linalg.norm(v / abs(v).max()) * abs(v).max(),
+                                                 rel=1e-15)
+        scaled = v / abs(v).max()
+        assert np.allclose(V.unit(tuple(v)), scaled / np.linalg.norm(scaled), rtol=0.0,
+                           atol=1e-15)
+        assert np.allclose(V.matrix_vector(R.tolist(), (1.0, 2.0, 3.0)), R @ [1.0, 2.0, 3.0],
+                           rtol=0.0, atol=1e-14)
+    # At each of Shepperd's four branches, and at a half turn (w = 0).
+    for R in [np.eye(3), np.diag([1.0, -1.0, -1.0]), np.diag([-1.0, 1.0, -1.0]),
+              np.diag([-1.0, -1.0, 1.0])]:
+        assert np.array_equal(V.quat_from_matrix(R.tolist()), ori.quat_from_matrix(R))

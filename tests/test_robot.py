@@ -43,6 +43,28 @@ def test_pinocchio_model_agrees_with_the_table_s_dh_products_everywhere():
         assert np.allclose(data.oMf[robot.flange_frame].homogeneous, expected, atol=1e-12)
 
 
+def test_the_compiler_s_table_is_the_spec_s_without_numpy():
+    # The kinematics the compiler reads (tuples, read from the table without numpy) are the
+    # arrays of the spec, exactly; its DH product is Pinocchio's forward kinematics.
+    from cosmos.robot.spec import puma560_kinematics
+
+    robot = puma560()
+    table = puma560_kinematics()
+    assert table == robot.spec.kinematics
+    assert table.lower == tuple(robot.spec.lower) and table.upper == tuple(robot.spec.upper)
+    assert table.posture("home") == tuple(robot.spec.posture("home"))
+    assert table.dh == robot.spec.dh and table.capsules == robot.spec.capsules
+    data = robot.model.createData()
+    rng = np.random.default_rng(2)
+    for _ in range(50):
+        q = rng.uniform(robot.lower, robot.upper)
+        pin.framesForwardKinematics(robot.model, data, q)
+        expected = data.oMf[robot.flange_frame].homogeneous
+        assert np.allclose(table.flange_transform(tuple(q)), expected, rtol=0.0, atol=1e-12)
+    with pytest.raises(ArgumentError, match="posture"):
+        table.posture("nowhere")
+
+
 def test_gravity_torque_at_home_matches_the_reference():
     robot = puma560()
     g = pin.computeGeneralizedGravity(robot.model, robot.model.createData(), HOME)

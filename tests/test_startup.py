@@ -129,3 +129,73 @@ def test_the_command_s_process_freezes_its_start_up_and_starts_one_blas_thread(
     lines = result.stdout.splitlines()
     assert lines[0].endswith("no errors (2 steps, about 1.0 s of motion)")
     assert lines[1].split() == ["True", "True", expected]
+
+
+# What the compiler computes with: points and frames (RPY, QUAT, HERE), a tool, every kind of
+# obstacle and a SHIFT, compliance and a push, procedures, loops, joint moves, PRINT.
+EVERYTHING = """\
+SPEED 0.2
+POINT a = (0.5, 0.1, 0.4)
+POINT b = a + (0, -50, 0) MM
+FRAME down = a RPY (180, 0, 180)
+FRAME turned = b QUAT (0, 0, 1, 0)
+LET d = 0.25 * 2
+AVOID SPHERE ball CENTER (-0.5, 0.5, 0.3) RADIUS 0.05
+AVOID BOX crate CENTER (-0.5, -0.5, 0.3) SIZE (0.1, 0.1, 0.1) RPY (0, 0, 30)
+AVOID CYLINDER post BASE (-0.7, 0, 0) AXIS (0, 0, 1) RADIUS 0.04 LENGTH 0.5
+AVOID CONE horn APEX (-0.4, -0.7, 0.5) AXIS (0, 0, -1) ANGLE 20 LENGTH 0.2
+AVOID PLANE floor THROUGH (0, 0, -0.3) NORMAL (0, 0, 1) MARGIN 0.05
+DEFINE dip
+    MOVE BY (0, 0, -20) MM IN 0.2 S
+    MOVE BY (0, 0, 20) MM IN 0.2 S
+END
+MOVE TO down IN 1 S
+TOOL (0, 0, 0.05)
+REPEAT 2
+    dip
+END
+MOVE TO turned IN d
+SHIFT ball BY (0, 0.1, 0) IN 0.5 S
+POINT p = HERE + (0, 0, 0.02)
+MOVE TO p VIA b + (0, 0, 0.01) IN 0.5 S
+COMPLY IN PLANE THROUGH HERE NORMAL (0, 0, 1)
+PUSH (5, 0, 0) N FOR 0.1 S
+STIFF
+FORGET crate
+MOVE JOINTS (0, 45, -180, 0, -45, 0) IN 1 S
+PRINT down, 30 DEG
+"""
+HEAVY = ["numpy", "pinocchio", "numba", "matplotlib", "scipy"]
+
+# Checks a program through cosmos.cli.main in a new process; reports the exit status, the
+# output, the errors, and which of the given modules were loaded at the end.
+CHECK_PROBE = """
+import io, json, sys
+from cosmos.cli import main
+program, modules = json.loads(sys.argv[1])
+out, err = io.StringIO(), io.StringIO()
+status = main(["check", "-"], stdin=io.StringIO(program), stdout=out, stderr=err)
+print(json.dumps([status, out.getvalue(), err.getvalue(), [m for m in modules if m in sys.modules]]))
+"""
+
+
+@pytest.mark.parametrize(("program", "status", "said"), [
+    (EVERYTHING, 0, "<stdin>: no errors (21 steps, about 3.9 s of motion)\n"),
+    (EVERYTHING + "MOVE TO (-0.5, 0.5, 0.25)\n", 2,  # (the ball, shifted, at y = 0.6)
+     "<stdin>:31:1: error: target (-0.500, 0.500, 0.250) is 62 mm from obstacle 'ball'"),
+    (EVERYTHING + "MOVE TO (5, 0, 0.5)\n", 2,
+     "<stdin>:31:1: error: target (5.000, 0.000, 0.500) is out of reach"),
+])
+def test_check_loads_no_numpy_and_the_program_still_runs(tmp_path: Path, program: str,
+                                                          status: int, said: str) -> None:
+    result = subprocess.run([sys.executable, "-c", CHECK_PROBE, json.dumps([program, HEAVY])],
+                            capture_output=True, text=True, timeout=600, cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    checked, out, err, loaded = json.loads(result.stdout)
+    assert checked == status
+    assert (out if status == 0 else err).startswith(said)
+    assert loaded == []  # the compiler's vectors are tuples; numpy waits for a run
+    if status == 0:  # the same plan runs: its tuples become the interpreter's arrays
+        ran, output, _, _ = probe(tmp_path, program, [])
+        assert ran == 0
+        assert output == "(0.5000, 0.1000, 0.4000) RPY (180.0000, 0.0000, 180.0000) 30\n"

@@ -68,7 +68,7 @@ def format_value(value: object) -> str:
         return value
     if isinstance(value, P.Pose):
         return f"{format_value(value.position)} RPY {format_value(rpy_degrees(value.orientation))}"
-    if isinstance(value, np.ndarray) and value.ndim:
+    if isinstance(value, tuple) or isinstance(value, np.ndarray) and value.ndim:
         return "(" + ", ".join(_fixed(float(v)) for v in value) + ")"
     text = f"{float(value):g}"  # type: ignore[arg-type]
     return "0" if text == "-0" else text
@@ -313,7 +313,7 @@ class Interpreter:
         if step.target is not None:
             target = self._in_range(P.resolve(step.target, self), step)
         else:
-            target = field.origin(step.name, self.loop.t) + step.offset
+            target = field.origin(step.name, self.loop.t) + np.array(step.offset, dtype=float)
         field.shift(step.name, target, self.loop.t, step.duration)
 
     def _forget(self, step: P.Forget) -> None:
@@ -321,32 +321,33 @@ class Interpreter:
 
     def _joint_move(self, step: P.JointMove) -> None:
         q_start = self._joint_hold if self._joint_hold is not None else self.loop.arm.q.copy()
+        q_goal = np.array(step.q, dtype=float)  # (the plan's tuple)
         duration = step.duration
         if duration <= 0.0:
-            spread = float(np.abs(step.q - q_start).max())
+            spread = float(np.abs(q_goal - q_start).max())
             duration = max(PROFILE_PEAK * spread / self.tol.joint_rate, self.tol.min_duration)
-        self._check_joint_speeds(q_start, step.q, duration, step)
+        self._check_joint_speeds(q_start, q_goal, duration, step)
         self.loop.mode = TaskMode.JOINT
         joints, position = self.loop.setpoint.joints, self.loop.setpoint.position
-        for samples in chunks(JointMove(q_start, step.q, duration), self.rate):
+        for samples in chunks(JointMove(q_start, q_goal, duration), self.rate):
             positions = self._tool_positions(samples[:, 0])  # the set-point, for observers
             for sample, point in zip(samples, positions, strict=True):
                 joints[:] = sample
                 position[:] = point
                 self._tick()
-        self._joint_hold = step.q.copy()
+        self._joint_hold = q_goal.copy()
         deadline = self._ticks(self.tol.settle)
         arm = self.loop.arm
         for _ in range(deadline):
-            if (np.abs(arm.q - step.q).max() <= self.tol.joint_angle
+            if (np.abs(arm.q - q_goal).max() <= self.tol.joint_angle
                     and np.abs(arm.dq).max() <= self.tol.joint_speed):
                 break
             self._tick()
         else:
-            worst = int(np.argmax(np.abs(arm.q - step.q)))
+            worst = int(np.argmax(np.abs(arm.q - q_goal)))
             raise ExecutionError(
                 f"the joint move did not complete: joint {worst + 1} is "
-                f"{math.degrees(abs(arm.q[worst] - step.q[worst])):.2f} deg from its target "
+                f"{math.degrees(abs(arm.q[worst] - q_goal[worst])):.2f} deg from its target "
                 f"{self.tol.settle:g} s after the move's {duration:.2f} s", step.location)
         position, orientation = self._pose_of_joint_hold()
         self.hold = P.Pose(position, orientation)
@@ -355,7 +356,7 @@ class Interpreter:
     def _hold_step(self, step: P.Hold) -> None:
         arm = self.loop.arm
         if step.force is not None:
-            arm.apply_force(step.force)
+            arm.apply_force(np.array(step.force, dtype=float))
         try:
             self.hold_for(step.duration)
         finally:
@@ -364,13 +365,14 @@ class Interpreter:
 
     def _set_tool(self, step: P.SetTool) -> None:
         old = self.controller.robot.tool_offset
-        self.controller.set_tool(step.offset)
-        self.loop.arm.set_tool(step.offset)
+        offset = np.array(step.offset, dtype=float)
+        self.controller.set_tool(offset)
+        self.loop.arm.set_tool(offset)
         if self._joint_hold is None:
             # The arm stays where it is: the hold moves with the tool point.
             orientation = (self.here()[1] if self.mode is TaskMode.POSITION
                            else self.hold.orientation)
-            shift = ori.matrix_from_quat(orientation) @ (np.asarray(step.offset) - old)
+            shift = ori.matrix_from_quat(orientation) @ (offset - old)
             self.hold = P.Pose(self.hold.position + shift, orientation)
         self._hold_setpoint()
 

@@ -15,6 +15,11 @@ first; a statement with an error is left out and the pass goes on. The pass
   offsets from them) are checked against the arm's reach, joint moves against the joint
   limits, and orientation vectors for a non-zero length;
 - defers what depends on the live arm (HERE and names bound from it) to run time.
+
+Constants are floats and tuples of floats (:mod:`cosmos.lang.vectors` does their
+arithmetic): the compiler loads no numpy, so that `cosmos check` starts fast and a long
+program's thousands of small vectors cost what their few floats do. A deferred value's
+function works on the run time's arrays, and makes arrays of the constants it uses.
 """
 
 from __future__ import annotations
@@ -27,20 +32,17 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, ClassVar, NamedTuple
 
-import numpy as np
-
 from cosmos._collector import paused
-from cosmos.control import orientation as ori
 from cosmos.control import shapes
 from cosmos.errors import CompileError, ProgramErrors, SourceError, SourceLocation
 from cosmos.lang import syntax as S
+from cosmos.lang import vectors as V
 from cosmos.lang.parser import did_you_mean, parse_all, statement_keywords
 from cosmos.lang.syntax import source_lines
 from cosmos.lang.units import DEFAULT_FACTOR, UNITS, WORDS, Kind
 from cosmos.plan import plan as P
-from cosmos.plan.plan import MAX_DURATION, MAX_LENGTH, MAX_SPEED, MIN_SPEED
-from cosmos.plan.trajectory import PROFILE_PEAK
-from cosmos.robot.spec import ArmSpec, puma560_spec
+from cosmos.plan.plan import MAX_DURATION, MAX_LENGTH, MAX_SPEED, MIN_SPEED, PROFILE_PEAK
+from cosmos.robot.spec import ArmKinematics, ArmSpec, puma560_kinematics
 from cosmos.robot.workspace import Workspace
 
 #: Most steps a program may run (procedures and REPEAT included).
@@ -75,6 +77,8 @@ DEFAULT_MARGIN = 0.10
 MAX_PUSH = 500.0
 
 Evaluator = Callable[[P.Context], Any]
+#: A constant vector: a tuple of floats.
+Vec = tuple[float, ...]
 
 
 class _Unsure(Exception):
@@ -91,7 +95,7 @@ class Val(NamedTuple):
 
     shape: int
     kind: Kind | None
-    const: Any  # float, np.ndarray or P.Pose; None when deferred
+    const: Any  # float, tuple of floats (Vec) or P.Pose of them; None when deferred
     deferred: Evaluator | None
     pos: S.Pos
     unit: str | None = None  # the unit as written, on literals, for messages
@@ -113,10 +117,10 @@ class Binding:
     def key(self) -> tuple[object, ...]:
         """What the binding stands for, comparable: equal keys mean equal values."""
         value = self.value
-        if isinstance(value, np.ndarray):
-            return (self.kind, value.tobytes())
+        if isinstance(value, tuple):
+            return (self.kind, value)
         if isinstance(value, P.Pose):
-            return (self.kind, value.position.tobytes(), value.orientation.tobytes())
+            return (self.kind, value.position, value.orientation)
         if isinstance(value, P.Deferred) and value.slot is not None:
             return (self.kind, "slot", value.slot)
         if isinstance(value, Val) and value.is_const:
@@ -127,12 +131,12 @@ class Binding:
 class _Snapshot(NamedTuple):
     """What the compiler follows between statements, at one moment (see _Repeat)."""
 
-    position: np.ndarray | None
-    orientation: np.ndarray | None
-    tool: np.ndarray
+    position: Vec | None
+    orientation: Vec | None
+    tool: Vec
     speed: float
     complying: bool
-    obstacles: tuple[tuple[str, np.ndarray | None], ...]
+    obstacles: tuple[tuple[str, Vec | None], ...]
     writes: int  # len(Compiler._writes) then
     motion_time: float
 
@@ -148,37 +152,84 @@ class _Expansion(NamedTuple):
 
 def _finite(value: object) -> bool:
     """Whether a constant (a number, a vector or a pose) is finite everywhere."""
-    if isinstance(value, float):
+    if type(value) is float:
         return math.isfinite(value)
     if isinstance(value, P.Pose):
-        return bool(np.isfinite(value.position).all())
-    return bool(np.isfinite(value).all())  # type: ignore[call-overload]
+        return V.finite(value.position)
+    return V.finite(value)  # type: ignore[arg-type]
 
 
-def _moderate(value: object) -> bool:
-    """Whether a vector's components are all of a size no + - * / of two such overflows."""
-    if isinstance(value, np.ndarray):
-        largest, smallest = float(np.abs(value).max(initial=0.0)), \
-            float(np.abs(value).min(initial=1.0))
-        return largest < 1e150 and (smallest == 0.0 or smallest > 1e-150)
-    if isinstance(value, float):
-        return abs(value) < 1e150 and (value == 0.0 or abs(value) > 1e-150)
-    return False
-
-
-def _norm(vector: np.ndarray) -> float:
-    """The length of a finite vector, without overflow for components near 1e308."""
-    scale = float(np.abs(vector).max(initial=0.0))
-    return 0.0 if scale == 0.0 else scale * float(np.linalg.norm(vector / scale))
-
-
-def _close(a: np.ndarray | None, b: np.ndarray | None) -> bool:
+def _close(a: Vec | None, b: Vec | None) -> bool:
     """Two followed vectors are the same (both unknown, or within _SAME)."""
     if a is b:
         return True
     if a is None or b is None:
         return False
-    return float(np.abs(a - b).max()) <= _SAME
+    return max([abs(x - y) for x, y in zip(a, b, strict=True)]) <= _SAME
+
+
+# The operators on constants (floats and tuples), and on the run time's values (floats and
+# arrays, whose operators do the same component by component).
+
+def _neg(x: Any, _: Any) -> Any:
+    return -x if type(x) is float else tuple([-c for c in x])
+
+
+def _plus(x: Any, y: Any) -> Any:
+    return x + y if type(x) is float else V.add(x, y)
+
+
+def _minus(x: Any, y: Any) -> Any:
+    return x - y if type(x) is float else V.sub(x, y)
+
+
+def _times(x: Any, y: Any) -> Any:
+    if type(x) is float:
+        return x * y if type(y) is float else tuple([x * c for c in y])
+    return tuple([c * y for c in x])
+
+
+def _over(x: Any, y: Any) -> Any:
+    return x / y if type(x) is float else tuple([c / y for c in x])
+
+
+_CONSTANT_OPS: dict[str, Callable[[Any, Any], Any]] = {
+    "neg": _neg, "+": _plus, "-": _minus, "*": _times, "/": _over,
+    "shift+": lambda f, v: P.Pose(V.add(f.position, v), f.orientation),
+    "shift-": lambda f, v: P.Pose(V.sub(f.position, v), f.orientation),
+}
+_RUN_TIME_OPS: dict[str, Callable[[Any, Any], Any]] = {
+    "neg": lambda x, _: -x, "+": lambda x, y: x + y, "-": lambda x, y: x - y,
+    "*": lambda x, y: x * y, "/": lambda x, y: x / y,
+    "shift+": lambda f, v: P.Pose(f.position + v, f.orientation),
+    "shift-": lambda f, v: P.Pose(f.position - v, f.orientation),
+}
+
+
+def _array(value: Any) -> Any:
+    """A constant as the run time computes with it: a vector as an array.
+
+    (numpy is loaded here, as a deferred value is evaluated: when its step runs.)
+    """
+    import numpy as np
+
+    if type(value) is float:
+        return value
+    if isinstance(value, P.Pose):
+        return P.Pose(np.asarray(value.position, dtype=float),
+                      np.asarray(value.orientation, dtype=float))
+    return np.asarray(value, dtype=float)
+
+
+def _degrees(value: Any) -> Any:
+    """An angle or a vector of angles in degrees (a constant, or the run time's array)."""
+    if type(value) is float:
+        return math.degrees(value)
+    if isinstance(value, tuple):
+        return tuple([math.degrees(c) for c in value])
+    import numpy as np
+
+    return np.degrees(value)
 
 
 def _describe(val: Val) -> str:
@@ -205,11 +256,11 @@ class Compiler:
 
     _handlers: ClassVar[dict[type, Callable[[Compiler, Any], None]]]
 
-    def __init__(self, program: S.Program, robot: ArmSpec, rate: float,
+    def __init__(self, program: S.Program, robot: ArmSpec | ArmKinematics, rate: float,
                  unsure_names: frozenset[str] = frozenset()) -> None:
         self.program = program
         self.unsure_names = unsure_names
-        self.robot = robot
+        self.robot: ArmKinematics = robot.kinematics if isinstance(robot, ArmSpec) else robot
         self.rate = rate
         self.lines = S.source_lines(program.source)
         self.workspace = Workspace.of(robot)
@@ -219,10 +270,10 @@ class Compiler:
         self._seen_errors: set[tuple[int, int, str]] = set()
         self.slots = 0
         self.speed = DEFAULT_SPEED
-        self.tool = np.zeros(3)
+        self.tool: Vec = (0.0, 0.0, 0.0)
         self.motion_time = 0.0
         self.complying = False
-        self.obstacles: dict[str, np.ndarray | None] = {}  # rows where known statically
+        self.obstacles: dict[str, Vec | None] = {}  # rows where known statically
         self._calls: list[str] = []
         self._overflow = False
         self.executed = 0  # steps the plan runs so far, blocks unrolled
@@ -235,10 +286,10 @@ class Compiler:
         self._expansions: dict[tuple[object, ...], _Expansion] = {}
         self._depth = 0  # blocks and calls being compiled, one inside the other
         self._failed: dict[str, int] = {}  # names whose definitions had errors -> their line
-        home_position, home_orientation = self._pose_at(robot.posture("home"))
+        home_position, home_orientation = self._pose_at(self.robot.posture("home"))
         # The pose the arm will hold after the statements so far (None: known at run time).
-        self.position: np.ndarray | None = home_position
-        self.orientation: np.ndarray | None = home_orientation
+        self.position: Vec | None = home_position
+        self.orientation: Vec | None = home_orientation
 
     # -- entry ----------------------------------------------------------------------------
     def compile(self) -> P.Plan:
@@ -372,7 +423,7 @@ class Compiler:
         if not (_close(self.position, state.position)
                 and _close(self.orientation, state.orientation)):
             changed.append("the pose")
-        if self.tool is not state.tool and not np.array_equal(self.tool, state.tool):
+        if self.tool != state.tool:
             changed.append("TOOL")
         if self.speed != state.speed:
             changed.append("SPEED")
@@ -393,12 +444,8 @@ class Compiler:
 
     def _state_key(self) -> tuple[object, ...]:
         """The followed pose, settings and names version, exactly, for _expansions."""
-        def raw(vector: np.ndarray | None) -> bytes | None:
-            return None if vector is None else vector.tobytes()
-
-        obstacles = tuple((name, raw(row)) for name, row in self.obstacles.items())
-        return (raw(self.position), raw(self.orientation), raw(self.tool), self.speed,
-                self.complying, obstacles, len(self._writes))
+        return (self.position, self.orientation, self.tool, self.speed, self.complying,
+                tuple(self.obstacles.items()), len(self._writes))
 
     def _forget_statics(self) -> None:
         """Stop following the pose and the obstacles' places: the run time checks them."""
@@ -485,12 +532,12 @@ class Compiler:
         components = expr.components
         if all(type(c) is S.Number and c.unit is None for c in components):
             # The common case, (0.5, 0, 0.4) MM: plain numbers, one unit or none.
-            values: np.ndarray = np.array([c.value for c in components],  # type: ignore[union-attr]
-                                          dtype=float)
+            values = tuple([c.value for c in components])  # type: ignore[union-attr]
             if expr.unit is None:
                 return Val(len(components), None, values, None, expr.pos)
             kind, factor = self._unit(expr.unit, expr.pos)
-            return Val(len(components), kind, values * factor, None, expr.pos, expr.unit)
+            return Val(len(components), kind, tuple([v * factor for v in values]), None,
+                       expr.pos, expr.unit)
         parts = [self.value(c) for c in components]
         for part in parts:
             if part.shape != 0:
@@ -503,7 +550,7 @@ class Compiler:
                     raise self._error(f"this component has its own unit ({part.kind.value}), "
                                       f"but the vector's unit {expr.unit} applies to every "
                                       "component", part.pos)
-            values = np.array([float(p.const) for p in parts]) * factor  # type: ignore[arg-type]
+            values = tuple([float(p.const) * factor for p in parts])  # type: ignore[arg-type]
             return Val(len(parts), kind, values, None, expr.pos, expr.unit)
         kinds = {p.kind for p in parts if p.kind is not None}
         if len(kinds) > 1:
@@ -511,7 +558,7 @@ class Compiler:
             raise self._error(f"a vector's components must all be of one kind, found {names}",
                               expr.pos)
         common = kinds.pop() if kinds else None
-        values = np.array([self._as_kind(p, common) for p in parts])
+        values = tuple([self._as_kind(p, common) for p in parts])
         return Val(len(parts), common, values, None, expr.pos)
 
     @staticmethod
@@ -546,7 +593,7 @@ class Compiler:
         val = self.value(expr.operand)
         if val.shape == -1:
             raise self._error("a frame cannot be negated", expr.pos)
-        return self._combine(val, None, lambda a, _: -a, val.kind, val.shape, expr.pos)
+        return self._combine(val, None, "neg", val.kind, val.shape, expr.pos)
 
     def _eval_BinOp(self, expr: S.BinOp) -> Val:
         # Left-associative chains (a + b + c ...) are folded in a loop, not by recursion:
@@ -569,20 +616,14 @@ class Compiler:
         verb = "add" if op == "+" else "subtract"
         if left.shape == -1 and right.shape == 3:  # a frame shifted by an offset
             kind = self._unify(Kind.LENGTH, right, verb, pos)
-            sign = 1.0 if op == "+" else -1.0
-
-            def shift(frame: object, offset: object) -> P.Pose:
-                f: P.Pose = frame  # type: ignore[assignment]
-                return P.Pose(f.position + sign * np.asarray(offset), f.orientation)
-
-            return self._combine(left, self._converted(right, kind), shift, kind, -1, pos)
+            return self._combine(left, self._converted(right, kind), "shift" + op, kind, -1,
+                                 pos)
         if left.shape != right.shape or left.shape == -1:
             raise self._error(f"cannot {verb} {_describe(right)} {'to' if op == '+' else 'from'} "
                               f"{_describe(left)}", pos)
         kind = self._unify(left.kind, right, verb, pos)
         a, b = self._converted(left, kind), self._converted(right, kind)
-        fn = (lambda x, y: x + y) if op == "+" else (lambda x, y: x - y)
-        return self._combine(a, b, fn, kind, left.shape, pos)
+        return self._combine(a, b, op, kind, left.shape, pos)
 
     def _unify(self, kind: Kind | None, other: Val, verb: str, pos: S.Pos) -> Kind | None:
         if kind is None:
@@ -597,7 +638,7 @@ class Compiler:
         if val.kind is not None or kind is None or not val.is_const:
             return val
         factor = DEFAULT_FACTOR[kind]
-        const = val.const * factor if factor != 1.0 else val.const  # type: ignore[operator]
+        const = _times(val.const, factor) if factor != 1.0 else val.const
         return Val(val.shape, kind, const, None, val.pos)
 
     def _mul_div(self, left: Val, right: Val, op: str, pos: S.Pos) -> Val:
@@ -610,8 +651,7 @@ class Compiler:
                 raise self._error(f"cannot multiply {left.kind.article} by "
                                   f"{right.kind.article}", pos)
             kind = left.kind or right.kind
-            return self._combine(left, right, lambda a, b: a * b, kind,
-                                 max(left.shape, right.shape), pos)
+            return self._combine(left, right, "*", kind, max(left.shape, right.shape), pos)
         if right.shape:
             raise self._error("cannot divide by a vector", pos)
         if right.is_const and float(right.const) == 0.0:  # type: ignore[arg-type]
@@ -622,29 +662,27 @@ class Compiler:
             kind = None  # a ratio of like quantities is a plain number
         else:
             raise self._error(f"cannot divide {_describe(left)} by {right.kind.article}", pos)
-        return self._combine(left, right, lambda a, b: a / b, kind, left.shape, pos)
+        return self._combine(left, right, "/", kind, left.shape, pos)
 
-    def _combine(self, a: Val, b: Val | None, fn: Callable[[Any, Any], Any],
-                 kind: Kind | None, shape: int, pos: S.Pos) -> Val:
-        """Apply ``fn`` now if both are constants, else defer it to run time.
+    def _combine(self, a: Val, b: Val | None, op: str, kind: Kind | None, shape: int,
+                 pos: S.Pos) -> Val:
+        """Apply operator ``op`` now if both are constants, else defer it to run time.
 
-        A constant result must be finite: an overflow is an error at the expression.
+        ``op`` is ``neg``, ``+ - * /``, or ``shift+``/``shift-`` (a frame shifted by an
+        offset). A constant result must be finite: an overflow (which floats give quietly,
+        as inf or nan) is an error at the expression.
         """
         if a.is_const and (b is None or b.is_const):
-            if type(a.const) is float and (b is None or type(b.const) is float) or \
-                    _moderate(a.const) and (b is None or _moderate(b.const)):
-                value = fn(a.const, b.const if b else None)  # (no overflow, or a quiet one)
-            else:
-                with np.errstate(all="ignore"):
-                    value = fn(a.const, b.const if b else None)
+            value = _CONSTANT_OPS[op](a.const, b.const if b else None)
             if not _finite(value):
                 raise self._error("the value of this expression is too large (it is not a "
                                   "finite number)", pos)
             return Val(shape, kind, value, None, pos)
-        fa = a.deferred if a.deferred else (lambda _ctx, c=a.const: c)
+        fn = _RUN_TIME_OPS[op]
+        fa = a.deferred if a.deferred else (lambda _ctx, c=a.const: _array(c))
         fb = None
         if b is not None:
-            fb = b.deferred if b.deferred else (lambda _ctx, c=b.const: c)
+            fb = b.deferred if b.deferred else (lambda _ctx, c=b.const: _array(c))
 
         def deferred(ctx: P.Context) -> object:
             return fn(fa(ctx), fb(ctx) if fb else None)
@@ -670,7 +708,8 @@ class Compiler:
                               f"{val.kind.article}{unit}", val.pos)
         val = self._converted(val, kind)
         if kind is Kind.LENGTH and val.is_const and shape != -1:
-            largest = float(np.abs(val.const).max(initial=0.0))  # type: ignore[arg-type]
+            const = val.const
+            largest = abs(const) if type(const) is float else V.largest(const)
             if largest > MAX_LENGTH:
                 has = "is" if shape == 0 else "has a component of"
                 raise self._error(f"{what} {has} {largest:g} m: lengths in a program are at "
@@ -679,7 +718,7 @@ class Compiler:
 
     def constant(self, expr: S.Expr, kind: Kind | None, shape: int, what: str,  # noqa: ANN201
                  direction: bool = False):
-        """A compile-time constant of ``kind`` and ``shape`` in SI units (float or array).
+        """A compile-time constant of ``kind`` and ``shape`` in SI units (float or tuple).
 
         Constants are finite; lengths are at most MAX_LENGTH, but for a ``direction``, whose
         length does not matter.
@@ -701,7 +740,7 @@ class Compiler:
         if not val.is_const:
             raise self._error(f"{what} must be known before the program runs; it depends on "
                               "HERE", val.pos)
-        return float(val.const) if shape == 0 else np.asarray(val.const, dtype=float)  # type: ignore[arg-type]
+        return float(val.const) if shape == 0 else tuple(val.const)  # type: ignore[arg-type]
 
     def _positive(self, expr: S.Expr, kind: Kind, what: str, allow_zero: bool = False) -> float:
         number = float(self.constant(expr, kind, 0, what))
@@ -726,32 +765,28 @@ class Compiler:
             return Val(3, Kind.LENGTH, None, lambda ctx: fn(ctx).position, val.pos)  # type: ignore[misc,union-attr]
         return self._expect(val, Kind.LENGTH, 3, what)
 
-    def _direction(self, expr: S.Expr, what: str) -> np.ndarray:
+    def _direction(self, expr: S.Expr, what: str) -> Vec:
         vector = self.constant(expr, Kind.LENGTH, 3, what, direction=True)
-        norm = _norm(vector)
-        if norm < 1e-12:
+        if V.norm(vector) < 1e-12:
             raise self._error(f"{what} has zero length: a direction needs a non-zero vector",
                               expr.pos)
-        scale = float(np.abs(vector).max())
-        unit = vector / scale
-        return unit / float(np.linalg.norm(unit))
+        return V.unit(vector)
 
-    def _orientation(self, node: S.Rpy | S.Quat) -> np.ndarray:
+    def _orientation(self, node: S.Rpy | S.Quat) -> Vec:
         if isinstance(node, S.Rpy):
             roll, pitch, yaw = self.constant(node.angles, Kind.ANGLE, 3, "RPY")
-            return ori.quat_from_rpy(roll, pitch, yaw)
+            return V.quat_from_rpy(roll, pitch, yaw)
         wxyz = self.constant(node.wxyz, None, 4, "QUAT")
-        if _norm(wxyz) < 1e-9:
+        if V.norm(wxyz) < 1e-9:
             raise self._error("QUAT (0, 0, 0, 0) has zero length: it is no orientation",
                               node.wxyz.pos)
-        wxyz = wxyz / float(np.abs(wxyz).max())
-        return wxyz / float(np.linalg.norm(wxyz))
+        return V.unit(wxyz)
 
     # -- values and names -----------------------------------------------------------------
     def _PointDef(self, st: S.PointDef) -> None:
         val = self._point(st.value, "a POINT")
         if val.is_const:
-            self._define(st.name, "point", np.asarray(val.const, dtype=float), st.pos)
+            self._define(st.name, "point", tuple(val.const), st.pos)  # type: ignore[arg-type]
         else:
             self._define(st.name, "point", self._bind(val.deferred, st.pos), st.pos)  # type: ignore[arg-type]
 
@@ -822,7 +857,7 @@ class Compiler:
         val = self.value(st.target)
         free = isinstance(st.orient, S.OrientFree)
         target: object
-        orientation: np.ndarray | None
+        orientation: Vec | None
         if isinstance(st.orient, (S.Rpy, S.Quat)):
             position = self._point(st.target, "the target of MOVE TO", val)
             quat = self._orientation(st.orient)
@@ -840,27 +875,27 @@ class Compiler:
             via = self._point(expr, "a VIA point")
             vias.append(via.const if via.is_const else P.Deferred(via.deferred))  # type: ignore[arg-type]
         goal = target.position if isinstance(target, P.Pose) else target
-        in_mm = (lambda: goal / 1000.0) if val.kind is None and isinstance(  # type: ignore[operator]
-            goal, np.ndarray) else None
+        in_mm = (lambda: _over(goal, 1000.0)) if val.kind is None and isinstance(
+            goal, tuple) else None
         checked = self._check_path(goal, orientation, free, vias, st, in_mm)
         mode = P.Orientation.FREE if free else P.Orientation.HOLD
         self._add(P.Move(self.location(st.pos), target, False, mode, tuple(vias), duration,
                          speed, checked))
         self._moved(goal, orientation, duration, speed, st.pos)
 
-    def _frame(self, position: Val, quat: np.ndarray, bind_at: S.Pos | None = None) -> Any:
+    def _frame(self, position: Val, quat: Vec, bind_at: S.Pos | None = None) -> Any:
         """A pose of ``position`` and ``quat``: a constant, or deferred.
 
         A deferred pose that a name stands for is bound to a slot at ``bind_at``, so that
         the name keeps the value HERE had when its definition ran.
         """
         if position.is_const:
-            return P.Pose(np.asarray(position.const, dtype=float), quat)
+            return P.Pose(tuple(position.const), quat)  # type: ignore[arg-type]
         fn = position.deferred
         assert fn is not None
 
         def pose(ctx: P.Context) -> P.Pose:
-            return P.Pose(np.asarray(fn(ctx), dtype=float), quat)
+            return P.Pose(_array(fn(ctx)), _array(quat))
 
         return self._bind(pose, bind_at) if bind_at is not None else P.Deferred(pose)
 
@@ -871,21 +906,21 @@ class Compiler:
         if not offset.is_const:
             raise self._error("the offset of MOVE BY must be known before the program runs; "
                               "use MOVE TO HERE + offset", st.offset.pos)
-        delta = np.asarray(offset.const, dtype=float)
-        goal = None if self.position is None else self.position + delta
+        delta: Vec = tuple(offset.const)  # type: ignore[arg-type]
+        goal = None if self.position is None else V.add(self.position, delta)
         start = self.position
-        in_mm = (lambda: start + delta / 1000.0) if written.kind is None and start is not None \
-            else None  # type: ignore[operator]
+        in_mm = (lambda: V.add(start, _over(delta, 1000.0))) if written.kind is None and \
+            start is not None else None  # type: ignore[arg-type]
         checked = self._check_path(goal, self.orientation, False, [], st, in_mm)
         self._add(P.Move(self.location(st.pos), delta, True, P.Orientation.HOLD, (), duration,
                          speed, checked))
         self._moved(goal, self.orientation, duration, speed, st.pos)
 
-    def _moved(self, goal: object, orientation: np.ndarray | None, duration: float | None,
+    def _moved(self, goal: object, orientation: Vec | None, duration: float | None,
                speed: float, pos: S.Pos) -> None:
         """Follow the held pose after a move, and the motion time."""
         start = self.position
-        self.position = goal if isinstance(goal, np.ndarray) and not self.complying else None
+        self.position = goal if isinstance(goal, tuple) and not self.complying else None
         self.orientation = orientation
         if duration is not None:
             self.motion_time += duration
@@ -897,9 +932,9 @@ class Compiler:
                                   "statement may last", pos)
             self.motion_time += duration
 
-    def _check_path(self, goal: object, orientation: np.ndarray | None, free: bool,
+    def _check_path(self, goal: object, orientation: Vec | None, free: bool,
                     vias: list[object], st: S.Stmt,
-                    in_mm: Callable[[], np.ndarray] | None = None) -> bool:
+                    in_mm: Callable[[], Vec] | None = None) -> bool:
         """Check a move's target (and via points) against the reach, where known statically.
 
         ``in_mm`` gives where the move would go were its lengths, written without a unit, in
@@ -908,14 +943,14 @@ class Compiler:
         """
         if self.complying:
             return False  # the target is projected on the constraint when the move starts
-        tooled = bool(self.tool.any())
+        tooled = any(self.tool)
         rotation = None
         if tooled and not free and orientation is not None:
             rotation = self._rotation(orientation)
         complete = rotation is not None or free or not tooled
-        points = [v for v in vias if isinstance(v, np.ndarray)]
+        points: list[Vec] = [v for v in vias if isinstance(v, tuple)]
         complete &= len(points) == len(vias)
-        if isinstance(goal, np.ndarray):
+        if isinstance(goal, tuple):
             points.append(goal)
         else:
             complete = False
@@ -929,32 +964,32 @@ class Compiler:
                 raise self._error(f"target {self._show(point)} is out of reach: {problem}"
                                   f"{hint}", st.pos)
             self._check_obstacles(point, st)
-        if self.position is not None and isinstance(goal, np.ndarray) and not vias:
+        if self.position is not None and isinstance(goal, tuple) and not vias:
             self._check_line(self.position, goal, st)
         return complete
 
-    def _reach_problem(self, point: np.ndarray, rotation: np.ndarray | None) -> str | None:
+    def _reach_problem(self, point: Vec, rotation: V.Matrix | None) -> str | None:
         """Why the tool cannot reach ``point`` (with ``rotation`` if known), or None."""
-        if not self.tool.any():
+        if not any(self.tool):
             return self.workspace.wrist_problem(point)
         return self.workspace.pose_problem(point, rotation, self.tool)
 
-    def _rotation(self, quat: np.ndarray) -> np.ndarray:
+    def _rotation(self, quat: Vec) -> V.Matrix:
         """The rotation matrix of ``quat`` (cached: one orientation is held for many moves)."""
         if self._rotation_cache[0] is not quat:
-            self._rotation_cache = (quat, ori.matrix_from_quat(quat))
+            self._rotation_cache = (quat, V.matrix_from_quat(quat))
         return self._rotation_cache[1]
 
-    _rotation_cache: tuple[object, np.ndarray] = (None, np.eye(3))
+    _rotation_cache: tuple[object, V.Matrix] = (None, V.matrix_from_quat((1.0, 0.0, 0.0, 0.0)))
 
-    def _check_line(self, start: np.ndarray, goal: np.ndarray, st: S.Stmt) -> None:
+    def _check_line(self, start: Vec, goal: Vec, st: S.Stmt) -> None:
         """A straight line between two reachable points can still cross the shoulder's axis."""
         problem = self.workspace.line_problem(start, goal, self.tool)
         if problem:
             raise self._error(problem, st.pos)
 
     @staticmethod
-    def _show(point: np.ndarray) -> str:
+    def _show(point: Vec) -> str:
         return "(" + ", ".join(f"{v:.3f}" for v in point) + ")"
 
     def _MoveJoints(self, st: S.MoveJoints) -> None:
@@ -972,10 +1007,10 @@ class Compiler:
         duration = self._duration(st.duration) if st.duration else 0.0
         self._joint_move(q, duration, st.pos)
 
-    def _joint_move(self, q: np.ndarray, duration: float, pos: S.Pos) -> None:
+    def _joint_move(self, q: Vec, duration: float, pos: S.Pos) -> None:
         self._add(P.JointMove(self.location(pos), q, duration))
         self.position, self.orientation = self._pose_at(q)
-        self.motion_time += duration if duration > 0 else PROFILE_PEAK * float(np.abs(q).max())
+        self.motion_time += duration if duration > 0 else PROFILE_PEAK * V.largest(q)
 
     def _Home(self, st: S.Home) -> None:
         self._joint_move(self.robot.posture("home"), 0.0, st.pos)
@@ -1010,8 +1045,9 @@ class Compiler:
     def _Tool(self, st: S.Tool) -> None:
         offset = self.constant(st.offset, Kind.LENGTH, 3, "TOOL")
         if self.position is not None and self.orientation is not None:
-            rotation = ori.matrix_from_quat(self.orientation)
-            self.position = self.position + rotation @ (offset - self.tool)
+            rotation = V.matrix_from_quat(self.orientation)
+            self.position = V.add(self.position,
+                                  V.matrix_vector(rotation, V.sub(offset, self.tool)))
         else:
             self.position = None
         self.tool = offset
@@ -1151,8 +1187,8 @@ class Compiler:
             if val.shape == -1 or val.shape == 3 or val.kind is not Kind.ANGLE:
                 items.append(val.const if val.is_const else P.Deferred(val.deferred))  # type: ignore[arg-type]
             else:  # show angles in degrees, as they are written
-                items.append(np.degrees(val.const) if val.is_const
-                             else P.Deferred(lambda ctx, f=val.deferred: np.degrees(f(ctx))))  # type: ignore[misc]
+                items.append(_degrees(val.const) if val.is_const
+                             else P.Deferred(lambda ctx, f=val.deferred: _degrees(f(ctx))))  # type: ignore[misc]
         self._add(P.Print(self.location(st.pos), tuple(items)))
 
     # -- compliance ------------------------------------------------------------------------
@@ -1161,11 +1197,11 @@ class Compiler:
                 words: tuple[str, str]) -> None:
         at = self._point(point, words[0])
         axis = self._direction(direction, words[1]) if direction is not None else \
-            np.array([0.0, 0.0, 1.0])
+            (0.0, 0.0, 1.0)
         size = self._positive(radius, Kind.LENGTH, "RADIUS") if radius is not None else 0.0
         damping = self._damping(st.damping)
         if at.is_const:
-            row: Any = shapes.constraint_row(kind, at.const, axis, size, damping)
+            row: Any = shapes.constraint_values(kind, at.const, axis, size, damping)
         else:
             fn = at.deferred
             assert fn is not None
@@ -1215,7 +1251,7 @@ class Compiler:
 
     def _Push(self, st: S.Push) -> None:
         force = self.constant(st.force, Kind.FORCE, 3, "PUSH")
-        size = _norm(force)
+        size = V.norm(force)
         if size > MAX_PUSH:
             raise self._error(f"a push of {size:g} N is more than the {MAX_PUSH:g} N a "
                               "simulated hand may push with", st.force.pos)
@@ -1234,8 +1270,8 @@ class Compiler:
         rho_0 = self._positive(margin, Kind.LENGTH, "MARGIN") if margin is not None else \
             DEFAULT_MARGIN
         if at.is_const:
-            row: Any = shapes.obstacle_row(kind, at.const, margin=rho_0, **fields)
-            static: np.ndarray | None = row
+            row: Any = shapes.obstacle_values(kind, at.const, margin=rho_0, **fields)
+            static: Vec | None = row
         else:
             fn = at.deferred
             assert fn is not None
@@ -1258,11 +1294,11 @@ class Compiler:
 
     def _AvoidBox(self, st: S.AvoidBox) -> None:
         size = self.constant(st.size, Kind.LENGTH, 3, "SIZE")
-        if np.any(size <= 0):
+        if any(s <= 0 for s in size):
             raise self._error(f"a box needs three sizes more than 0, found {self._show(size)}",
                               st.size.pos)
-        rotation = np.eye(3) if st.orientation is None else \
-            ori.matrix_from_quat(self._orientation(st.orientation))
+        rotation = None if st.orientation is None else \
+            V.matrix_from_quat(self._orientation(st.orientation))
         self._avoid(st, st.name, "box", st.center, st.margin, size=size, rotation=rotation)
 
     def _AvoidCone(self, st: S.AvoidCone) -> None:
@@ -1292,15 +1328,16 @@ class Compiler:
         offset = None
         if st.to is not None:
             where = self._point(st.to, "the obstacle's new position")
-            target = np.asarray(where.const, dtype=float) if where.is_const else \
+            target = tuple(where.const) if where.is_const else \
                 P.Deferred(where.deferred)  # type: ignore[arg-type]
-            moved = target if isinstance(target, np.ndarray) else None
+            moved = target if isinstance(target, tuple) else None
         else:
             offset = self.constant(st.by, Kind.LENGTH, 3, "BY")  # type: ignore[arg-type]
-            moved = None if static is None else static[shapes.ORIGIN] + offset
+            moved = None if static is None else V.add(static[shapes.ORIGIN], offset)
         if static is not None and moved is not None:
-            static = static.copy()
-            static[shapes.ORIGIN] = moved  # where it will be: the later targets are checked there
+            row = list(static)
+            row[shapes.ORIGIN] = moved  # where it will be: the later targets are checked there
+            static = tuple(row)
         self.obstacles[st.name] = static if moved is not None else None
         self._add(P.Shift(self.location(st.pos), st.name, target, offset, duration))
 
@@ -1310,7 +1347,7 @@ class Compiler:
         self.obstacles.pop(st.name, None)
         self._add(P.Forget(self.location(st.pos), st.name))
 
-    def _check_obstacles(self, point: np.ndarray, st: S.Stmt) -> None:
+    def _check_obstacles(self, point: Vec, st: S.Stmt) -> None:
         """A target inside an obstacle or its margin is an error (obstacles known statically).
 
         The tool point is the end of the hand's capsule: at the target the hand reaches its
@@ -1318,14 +1355,12 @@ class Compiler:
         """
         if not self.obstacles:
             return
-        from cosmos.control import geometry  # compiled code: only for programs with obstacles
-
         hand = max((c.radius for c in self.robot.capsules if c.end == "tool"), default=0.0)
         for name, row in self.obstacles.items():
             if row is None:
                 continue
-            distance, _ = geometry.signed_distance(row, point)
-            margin = float(row[shapes.MARGIN])
+            distance = shapes.distance_to(row, point)
+            margin = row[shapes.MARGIN]
             if distance - hand < margin:
                 where = "inside obstacle" if distance < 0 else \
                     f"{distance * 1e3:.0f} mm from obstacle"
@@ -1335,20 +1370,22 @@ class Compiler:
                     st.pos)
 
     # -- kinematics -----------------------------------------------------------------------
-    def _pose_at(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _pose_at(self, q: Vec) -> tuple[Vec, Vec]:
         """Tool position and orientation at joint angles ``q`` (with the current tool).
 
         Kept for the last joint angles and tool asked for: a program goes HOME many times.
         """
-        key = (q.tobytes(), self.tool.tobytes())
+        key = (q, self.tool)
         if self._pose_cache[0] != key:
             flange = self.robot.flange_transform(q)
-            rotation = flange[:3, :3]
-            pose = flange[:3, 3] + rotation @ self.tool, ori.quat_from_matrix(rotation)
+            rotation: V.Matrix = tuple(row[:3] for row in flange[:3])  # type: ignore[assignment]
+            origin = tuple(row[3] for row in flange[:3])
+            pose = (V.add(origin, V.matrix_vector(rotation, self.tool)),
+                    V.quat_from_matrix(rotation))
             self._pose_cache = (key, pose)
         return self._pose_cache[1]
 
-    _pose_cache: tuple[object, tuple[np.ndarray, np.ndarray]] = (None, (np.zeros(3), np.zeros(4)))
+    _pose_cache: tuple[object, tuple[Vec, Vec]] = (None, ((), ()))
 
 
 Compiler._handlers = {  # type: ignore[attr-defined]
@@ -1367,8 +1404,8 @@ def _count_statements(statements: tuple[S.Stmt, ...]) -> int:
     return count
 
 
-def compile_program(program: S.Program, robot: ArmSpec | None = None, rate: float = 1000.0,
-                    unsure_names: frozenset[str] = frozenset()) -> P.Plan:
+def compile_program(program: S.Program, robot: ArmSpec | ArmKinematics | None = None,
+                    rate: float = 1000.0, unsure_names: frozenset[str] = frozenset()) -> P.Plan:
     """Compile a syntax tree to a plan for ``robot`` (default: the PUMA 560) at ``rate`` [Hz].
 
     Args:
@@ -1380,7 +1417,7 @@ def compile_program(program: S.Program, robot: ArmSpec | None = None, rate: floa
     Raises:
         ProgramErrors: every error found, in source order.
     """
-    robot = robot if robot is not None else puma560_spec()
+    robot = robot if robot is not None else puma560_kinematics()
     limit = sys.getrecursionlimit()
     sys.setrecursionlimit(max(limit, _RECURSION))  # blocks, calls and expressions nest
     try:

@@ -11,7 +11,9 @@ can report a failure where the user wrote it and the trace can say which line is
 
 Values that depend on the arm's live state (HERE, or names bound from it) are
 :class:`Deferred`: a function of the run's :class:`Context`, evaluated when the step starts.
-Everything else is a constant, already checked by the compiler.
+Everything else is a constant, already checked by the compiler: a float, or a vector as a
+tuple of floats (a :class:`Pose`'s position and orientation too). The interpreter makes
+arrays of them as it runs a step; the compiler, and so `cosmos check`, never loads numpy.
 """
 
 from __future__ import annotations
@@ -20,11 +22,12 @@ import enum
 import itertools
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
-from typing import Any, Generic, Protocol, TypeVar
-
-import numpy as np
+from typing import TYPE_CHECKING, Any, Generic, Protocol, TypeVar
 
 from cosmos.errors import SourceLocation
+
+if TYPE_CHECKING:
+    import numpy as np
 
 T = TypeVar("T")
 
@@ -35,6 +38,12 @@ MAX_LENGTH = 1000.0
 MAX_DURATION = 86_400.0
 #: The range of a move's SPEED [m/s]: at MIN_SPEED a move of a metre takes about 5 hours.
 MIN_SPEED, MAX_SPEED = 1e-4, 10.0
+#: Peak speed of a move's quintic time profile over its average: s'(1/2) = 15/8
+#: (:mod:`cosmos.plan.trajectory`).
+PROFILE_PEAK = 1.875
+
+#: A vector as the plan holds it: a tuple of floats (an array where the run time made it).
+Vector = Any
 
 
 class Context(Protocol):
@@ -70,10 +79,13 @@ def resolve(value: Value, context: Context) -> Any:
 
 @dataclass(frozen=True)
 class Pose:
-    """A position (3,) [m] and an orientation (w, x, y, z), base frame."""
+    """A position (3,) [m] and an orientation (w, x, y, z), base frame.
 
-    position: np.ndarray
-    orientation: np.ndarray
+    Tuples of floats in a plan; arrays where the run time makes a pose (HERE).
+    """
+
+    position: Vector
+    orientation: Vector
 
 
 class Orientation(enum.Enum):
@@ -124,7 +136,7 @@ class Move(Step):
 class JointMove(Step):
     """A joint-space move to ``q`` (n,) [rad] (MOVE JOINTS, HOME), in ``duration`` [s]."""
 
-    q: np.ndarray
+    q: tuple[float, ...]
     duration: float
 
 
@@ -133,14 +145,14 @@ class Hold(Step):
     """Hold the current set-point for ``duration`` [s] (WAIT), with an optional push [N]."""
 
     duration: float
-    force: np.ndarray | None = None
+    force: tuple[float, ...] | None = None
 
 
 @dataclass(frozen=True)
 class SetTool(Step):
     """Move the tool point to ``offset`` (3,) [m] in the flange frame (TOOL)."""
 
-    offset: np.ndarray
+    offset: tuple[float, ...]
 
 
 @dataclass(frozen=True)
@@ -207,7 +219,7 @@ class Shift(Step):
 
     name: str
     target: Value | None
-    offset: np.ndarray | None
+    offset: tuple[float, ...] | None
     duration: float
 
 

@@ -31,9 +31,7 @@ from cosmos.control import orientation as ori
 from cosmos.control import setpoint as sp
 from cosmos.control.setpoint import CARTESIAN_SIZE
 from cosmos.errors import ArgumentError
-
-#: Peak speed of the quintic profile over its average: s'(1/2) = 15/8.
-PROFILE_PEAK = 1.875
+from cosmos.plan.plan import PROFILE_PEAK as PROFILE_PEAK  # (its home: the plan's limits)
 
 
 def quintic(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

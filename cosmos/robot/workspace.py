@@ -18,16 +18,27 @@ A straight line between two reachable points can still pass through the region a
 axis of joint 1 that the wrist centre cannot enter (:meth:`Workspace.line_problem`); the
 compiler refuses such a move when it knows both ends, and the interpreter when the move
 starts from where the arm is (a start only the run time knows).
+
+The tests are scalar arithmetic on the coordinates (``math``), so that the compiler, whose
+vectors are tuples, and the interpreter, whose vectors are arrays, share them.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-import numpy as np
+from cosmos.robot.spec import ArmKinematics, ArmSpec
 
-from cosmos.robot.spec import ArmSpec
+if TYPE_CHECKING:
+    import numpy as np
+
+    #: A 3-vector: a tuple of floats (the compiler's) or an array (the run time's).
+    Vector = Sequence[float] | np.ndarray
+    #: A rotation matrix (3, 3): three rows, or an array.
+    Rotation = Sequence[Sequence[float]] | np.ndarray
 
 
 @dataclass(frozen=True)
@@ -47,7 +58,7 @@ class Workspace:
     forearm: float
 
     @classmethod
-    def of(cls, robot: ArmSpec) -> Workspace:
+    def of(cls, robot: ArmSpec | ArmKinematics) -> Workspace:
         """The workspace of ``robot`` (its DH rows, PUMA structure)."""
         (d1, _, _), (_, a2, _), (d3, a3, _), (d4, _, _) = robot.dh[:4]
         return cls(d1, d3, a2, math.hypot(a3, d4))
@@ -57,7 +68,7 @@ class Workspace:
         """Largest distance from the shoulder to the wrist centre [m] (elbow straight)."""
         return self.upper_arm + self.forearm
 
-    def wrist_problem(self, centre: np.ndarray, slack: float = 0.0) -> str | None:
+    def wrist_problem(self, centre: Vector, slack: float = 0.0) -> str | None:
         """Why the wrist centre cannot be at ``centre`` (3,) [m], or None if it can.
 
         Args:
@@ -82,8 +93,7 @@ class Workspace:
             return f"it is {distance:.4f} m from the shoulder, closer than the arm can fold"
         return None
 
-    def line_problem(self, start: np.ndarray, goal: np.ndarray,
-                     tool_offset: np.ndarray) -> str | None:
+    def line_problem(self, start: Vector, goal: Vector, tool_offset: Vector) -> str | None:
         r"""Why the tool point cannot go straight from ``start`` to ``goal`` (3,) [m], or None.
 
         In the horizontal plane the line is :math:`a + t (b - a)`; its point nearest the
@@ -101,7 +111,7 @@ class Workspace:
         if not 0.0 < t < 1.0:
             return None  # the closest point to the axis is an end point, checked as a target
         closest = math.hypot(ax + t * dx, ay + t * dy)
-        limit = self.shoulder_offset - float(np.linalg.norm(tool_offset))
+        limit = self.shoulder_offset - _length(tool_offset)
         if closest >= limit:
             return None
         shown = "(" + ", ".join(f"{float(v):.3f}" for v in goal) + ")"
@@ -109,9 +119,20 @@ class Workspace:
                 f"where the arm cannot reach (its shoulder offset is "
                 f"{self.shoulder_offset:.3f} m); add a VIA point around it")
 
-    def pose_problem(self, position: np.ndarray, rotation: np.ndarray | None,
-                     tool_offset: np.ndarray) -> str | None:
-        """Why the tool point cannot be at ``position`` with ``rotation`` (None: any), or None."""
+    def pose_problem(self, position: Vector, rotation: Rotation | None,
+                     tool_offset: Vector) -> str | None:
+        """Why the tool point cannot be at ``position`` with ``rotation`` (None: any), or None.
+
+        ``rotation`` is the tool's rotation matrix (3, 3) (its rows), base frame.
+        """
         if rotation is None:
-            return self.wrist_problem(position, slack=float(np.linalg.norm(tool_offset)))
-        return self.wrist_problem(position - rotation @ tool_offset)
+            return self.wrist_problem(position, slack=_length(tool_offset))
+        t0, t1, t2 = (float(v) for v in tool_offset)
+        centre = [float(p) - (float(r[0]) * t0 + float(r[1]) * t1 + float(r[2]) * t2)
+                  for p, r in zip(position, rotation, strict=True)]
+        return self.wrist_problem(centre)
+
+
+def _length(vector: Vector) -> float:
+    """The Euclidean length of a 3-vector [m]."""
+    return math.hypot(*(float(v) for v in vector))
