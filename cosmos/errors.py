@@ -8,7 +8,7 @@ under the offending text.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from cosmos._values import value_class
 
 
 class CosmosError(Exception):
@@ -39,7 +39,7 @@ class SimulationError(CosmosError):
     """The simulated arm reached a state it cannot continue from (NaN, infinite, blown up)."""
 
 
-@dataclass(frozen=True)
+@value_class
 class SourceLocation:
     """A place in a program's source text; ``line`` and ``column`` count from 1."""
 

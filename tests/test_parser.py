@@ -54,8 +54,8 @@ def show(node: object) -> str:
             return repr(node)
         case None:
             return "None"
-    fields = [f for f in dataclasses.fields(node) if f.name not in ("pos", "end_pos")]
-    inner = ", ".join(f"{f.name}={show(getattr(node, f.name))}" for f in fields)
+    fields = [f for f in type(node).__match_args__ if f not in ("pos", "end_pos")]
+    inner = ", ".join(f"{f}={show(getattr(node, f))}" for f in fields)
     return f"{type(node).__name__}({inner})"
 
 
@@ -75,10 +75,10 @@ def error_of(source: str) -> tuple[int, int, str]:
 def nodes(node: object):
     """Every node in a tree, the node first."""
     yield node
-    for field in dataclasses.fields(node):
-        value = getattr(node, field.name)
+    for field in type(node).__match_args__:
+        value = getattr(node, field)
         for part in value if isinstance(value, tuple) else (value,):
-            if dataclasses.is_dataclass(part) and not isinstance(part, S.Pos):
+            if hasattr(part, "__match_args__") and not isinstance(part, S.Pos):
                 yield from nodes(part)
 
 

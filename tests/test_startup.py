@@ -175,7 +175,8 @@ from cosmos.cli import main
 program, modules = json.loads(sys.argv[1])
 out, err = io.StringIO(), io.StringIO()
 status = main(["check", "-"], stdin=io.StringIO(program), stdout=out, stderr=err)
-print(json.dumps([status, out.getvalue(), err.getvalue(), [m for m in modules if m in sys.modules]]))
+loaded = [m for m in modules if m in sys.modules]
+print(json.dumps([status, out.getvalue(), err.getvalue(), loaded]))
 """
 
 

@@ -30,7 +30,6 @@ import math
 import re
 from bisect import bisect_right
 from collections.abc import Iterator
-from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import Any, NamedTuple, cast
@@ -42,6 +41,7 @@ from lark.lexer import PatternStr
 from lark.utils import TextSlice
 
 from cosmos._collector import paused
+from cosmos._values import value_class
 from cosmos.errors import ArgumentError, CosmosSyntaxError, SourceLocation
 from cosmos.lang import syntax as S
 from cosmos.lang.units import UNITS
@@ -121,7 +121,7 @@ def parse_all(
 # ---------------------------------------------------------------- building the tree
 
 
-@dataclass(frozen=True, slots=True)
+@value_class
 class _Option:
     """A keyword and its value inside a statement (``IN 2 S``), before it finds its field."""
 
@@ -130,7 +130,7 @@ class _Option:
     pos: S.Pos
 
 
-@dataclass(frozen=True, slots=True)
+@value_class
 class _BlockOpen:
     """A REPEAT or DEFINE line, until its END; ``argument`` is None on a line in error."""
 
@@ -139,7 +139,7 @@ class _BlockOpen:
     pos: S.Pos
 
 
-@dataclass(frozen=True, slots=True)
+@value_class
 class _BlockEnd:
     """An END line."""
 
@@ -546,7 +546,7 @@ def _deeper_than(node: Any, limit: int) -> S.Pos | None:
 
 def _children(node: Any) -> Iterator[Any]:
     """The nodes directly inside a node (its fields, and the items of its tuple fields)."""
-    for field in node.__slots__:
+    for field in node.__match_args__:
         value = getattr(node, field)
         for part in value if isinstance(value, tuple) else (value,):
             if hasattr(part, "pos"):

@@ -1,6 +1,7 @@
 """The syntax tree of a COSMOS program: what the parser produces and the compiler reads.
 
-Every node is a frozen dataclass carrying a :class:`Pos`. Values stay as the program wrote
+Every node is an immutable value class (:func:`cosmos._values.value_class`, a frozen
+dataclass cheaper to define and to make) carrying a :class:`Pos`. Values stay as the program wrote
 them: a number keeps its unit as an upper-case word, a key of :data:`cosmos.lang.units.UNITS`
 (``"MM"``, ``"M/S"``), or ``None``; converting to SI units and checking kinds and vector
 lengths is the compiler's job.
@@ -12,8 +13,9 @@ an expression's ``pos`` covers the expression itself. Every ``pos`` lies on one 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import NamedTuple
+
+from cosmos._values import value_class
 
 
 class Pos(NamedTuple):
@@ -37,7 +39,7 @@ class Pos(NamedTuple):
 # ---------------------------------------------------------------- expressions
 
 
-@dataclass(frozen=True, slots=True)
+@value_class
 class Number:
     """A number, ``12``, ``-0.5``, ``1e-3``, with its unit as written (``"MM"``) or ``None``."""
 
@@ -46,7 +48,7 @@ class Number:
     pos: Pos
 
 
-@dataclass(frozen=True, slots=True)
+@value_class
 class Vector:
     """A vector ``(x, y, z)`` of any length; its unit, if any, applies to every component."""
 
@@ -55,7 +57,7 @@ class Vector:
     pos: Pos
 
 
-@dataclass(frozen=True, slots=True)
+@value_class
 class Name:
     """A name defined by POINT, FRAME or LET (case-sensitive)."""
 
@@ -63,14 +65,14 @@ class Name:
     pos: Pos
 
 
-@dataclass(frozen=True, slots=True)
+@value_class
 class Here:
     """``HERE``: the tool point's current position (a pose in ``FRAME ... = HERE``)."""
 
     pos: Pos
 
 
-@dataclass(frozen=True, slots=True)
+@value_class
 class BinOp:
     """``left op right`` with ``op`` one of ``+ - * /``."""
 
@@ -80,7 +82,7 @@ class BinOp:
     pos: Pos
 
 
-@dataclass(frozen=True, slots=True)
+@value_class
 class Neg:
     """Unary minus of anything but a number literal (``-0.5`` is a :class:`Number`)."""
 
@@ -91,7 +93,7 @@ class Neg:
 # ---------------------------------------------------------------- orientations
 
 
-@dataclass(frozen=True, slots=True)
+@value_class
 class Rpy:
     """``RPY (roll, pitch, yaw)``: about the fixed base axes, R = Rz(yaw) Ry(pitch) Rx(roll)."""
 
@@ -99,7 +101,7 @@ class Rpy:
     pos: Pos
 
 
-@dataclass(frozen=True, slots=True)
+@value_class
 class Quat:
     """``QUAT (w, x, y, z)``: a unit quaternion, normalised by the compiler."""
 
@@ -107,7 +109,7 @@ class Quat:
     pos: Pos
 
 
-@dataclass(frozen=True, slots=True)
+@value_class
 class OrientFree:
     """``ORIENT FREE``: a position-only task, leaving the orientation to the arm."""
 
@@ -117,7 +119,7 @@ class OrientFree:
 # ---------------------------------------------------------------- values and names
 
 
-@dataclass(frozen=True, slots=True)
+@value_class
 class PointDef:
     """``POINT name = value``: a position in the base frame."""
 
@@ -126,7 +128,7 @@ class PointDef:
     pos: Pos
 
 
-@dataclass(frozen=True, slots=True)
+@value_class
 class FrameDef:
     """``FRAME name = position [RPY ... | QUAT ...]``; ``FRAME name = HERE`` takes the pose."""
 
@@ -136,7 +138,7 @@ class FrameDef:
     pos: Pos
 
 
-@dataclass(frozen=True, slots=True)
+@value_class
 class LetDef:
     """``LET name = value``: a number."""
 
@@ -148,7 +150,7 @@ class LetDef:
 # ---------------------------------------------------------------- motion
 
 
-@dataclass(frozen=True, slots=True)
+@value_class
 class MoveTo:
     """``MOVE TO target [ORIENT ...] [VIA p, ...] [IN duration | SPEED speed]``.
 
@@ -168,7 +170,7 @@ class MoveTo:
     pos: Pos
 
 
-@dataclass(frozen=True, slots=True)
+@value_class
 class MoveBy:
     """``MOVE BY offset [IN duration | SPEED speed]``: relative to the current position."""
 
@@ -178,7 +180,7 @@ class MoveBy:
     pos: Pos
 
 
-@dataclass(frozen=True, slots=True)
+@value_class
 class MoveJoints:
     """``MOVE JOINTS (q1, ..., q6) [IN duration]``: a joint-space move."""
 
@@ -187,14 +189,14 @@ class MoveJoints:
     pos: Pos
 
 
-@dataclass(frozen=True, slots=True)
+@value_class
 class Home:
     """``HOME``: MOVE JOINTS to the home posture."""
 
     pos: Pos
 
 
-@dataclass(frozen=True, slots=True)
+@value_class
 class Wait:
     """``WAIT duration``: hold, with the servo running."""
 
@@ -205,7 +207,7 @@ class Wait:
 # ---------------------------------------------------------------- settings
 
 
-@dataclass(frozen=True, slots=True)
+@value_class
 class Speed:
     """``SPEED value``: the default Cartesian speed of MOVE."""
 
@@ -213,7 +215,7 @@ class Speed:
     pos: Pos
 
 
-@dataclass(frozen=True, slots=True)
+@value_class
 class Gains:
     """``GAINS KP kp [KV kv]``: operational-space gains; KV None means 2 sqrt(KP)."""
 
@@ -222,7 +224,7 @@ class Gains:
     pos: Pos
 
 
-@dataclass(frozen=True, slots=True)
+@value_class
 class Tool:
     """``TOOL offset``: the tool point's offset from the flange, in the flange frame."""
 
@@ -233,7 +235,7 @@ class Tool:
 # ---------------------------------------------------------------- compliance
 
 
-@dataclass(frozen=True, slots=True)
+@value_class
 class ComplyLine:
     """``COMPLY IN LINE THROUGH through ALONG along [DAMPING damping]``: free along the line."""
 
@@ -243,7 +245,7 @@ class ComplyLine:
     damping: Expr | None = None  # the free directions' damping [1/s]; None: the default
 
 
-@dataclass(frozen=True, slots=True)
+@value_class
 class ComplyPlane:
     """``COMPLY IN PLANE THROUGH through NORMAL normal [DAMPING damping]``: free in the plane."""
 
@@ -253,7 +255,7 @@ class ComplyPlane:
     damping: Expr | None = None  # the free directions' damping [1/s]; None: the default
 
 
-@dataclass(frozen=True, slots=True)
+@value_class
 class ComplyCircle:
     """``COMPLY ON CIRCLE CENTER center NORMAL normal RADIUS radius [DAMPING damping]``.
 
@@ -267,7 +269,7 @@ class ComplyCircle:
     damping: Expr | None = None  # the free directions' damping [1/s]; None: the default
 
 
-@dataclass(frozen=True, slots=True)
+@value_class
 class ComplySphere:
     """``COMPLY ON SPHERE CENTER center RADIUS radius [DAMPING damping]``: free on the sphere."""
 
@@ -277,14 +279,14 @@ class ComplySphere:
     damping: Expr | None = None  # the free directions' damping [1/s]; None: the default
 
 
-@dataclass(frozen=True, slots=True)
+@value_class
 class Stiff:
     """``STIFF``: end compliance and hold the current pose."""
 
     pos: Pos
 
 
-@dataclass(frozen=True, slots=True)
+@value_class
 class Push:
     """``PUSH force FOR duration``: an external force on the tool point."""
 
@@ -296,7 +298,7 @@ class Push:
 # ---------------------------------------------------------------- obstacles
 
 
-@dataclass(frozen=True, slots=True)
+@value_class
 class AvoidSphere:
     """``AVOID SPHERE name CENTER center RADIUS radius [MARGIN margin]``."""
 
@@ -307,7 +309,7 @@ class AvoidSphere:
     pos: Pos
 
 
-@dataclass(frozen=True, slots=True)
+@value_class
 class AvoidCylinder:
     """``AVOID CYLINDER name BASE base AXIS axis RADIUS radius LENGTH length [MARGIN m]``."""
 
@@ -320,7 +322,7 @@ class AvoidCylinder:
     pos: Pos
 
 
-@dataclass(frozen=True, slots=True)
+@value_class
 class AvoidBox:
     """``AVOID BOX name CENTER center SIZE size [RPY ... | QUAT ...] [MARGIN margin]``."""
 
@@ -332,7 +334,7 @@ class AvoidBox:
     pos: Pos
 
 
-@dataclass(frozen=True, slots=True)
+@value_class
 class AvoidCone:
     """``AVOID CONE name APEX apex AXIS axis ANGLE angle LENGTH length [MARGIN margin]``."""
 
@@ -345,7 +347,7 @@ class AvoidCone:
     pos: Pos
 
 
-@dataclass(frozen=True, slots=True)
+@value_class
 class AvoidPlane:
     """``AVOID PLANE name THROUGH through NORMAL normal [MARGIN margin]``."""
 
@@ -356,7 +358,7 @@ class AvoidPlane:
     pos: Pos
 
 
-@dataclass(frozen=True, slots=True)
+@value_class
 class Shift:
     """``SHIFT name TO position [IN duration]`` or ``SHIFT name BY offset [IN duration]``.
 
@@ -370,7 +372,7 @@ class Shift:
     pos: Pos
 
 
-@dataclass(frozen=True, slots=True)
+@value_class
 class Forget:
     """``FORGET name``: stop avoiding the obstacle."""
 
@@ -381,7 +383,7 @@ class Forget:
 # ---------------------------------------------------------------- control and output
 
 
-@dataclass(frozen=True, slots=True)
+@value_class
 class Repeat:
     """``REPEAT count`` ... ``END``; ``pos`` is the REPEAT line, ``end_pos`` the END."""
 
@@ -391,7 +393,7 @@ class Repeat:
     end_pos: Pos
 
 
-@dataclass(frozen=True, slots=True)
+@value_class
 class Define:
     """``DEFINE name`` ... ``END``: a procedure; ``pos`` is the DEFINE line, ``end_pos`` the END."""
 
@@ -401,7 +403,7 @@ class Define:
     end_pos: Pos
 
 
-@dataclass(frozen=True, slots=True)
+@value_class
 class Call:
     """A procedure's name alone on a line."""
 
@@ -409,7 +411,7 @@ class Call:
     pos: Pos
 
 
-@dataclass(frozen=True, slots=True)
+@value_class
 class Print:
     """``PRINT item, ...``: each item is a string (escapes resolved) or an expression."""
 
@@ -417,7 +419,7 @@ class Print:
     pos: Pos
 
 
-@dataclass(frozen=True, slots=True)
+@value_class
 class Program:
     """A whole program: its statements in order, and the text and file name they came from."""
 

@@ -21,9 +21,9 @@ from __future__ import annotations
 import enum
 import itertools
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Generic, Protocol, TypeVar
 
+from cosmos._values import value_class
 from cosmos.errors import SourceLocation
 
 if TYPE_CHECKING:
@@ -56,7 +56,7 @@ class Context(Protocol):
         """A value bound at run time by a :class:`Bind` step."""
 
 
-@dataclass(frozen=True)
+@value_class
 class Deferred(Generic[T]):
     """A value known only at run time: ``evaluate(context)`` computes it.
 
@@ -77,7 +77,7 @@ def resolve(value: Value, context: Context) -> Any:
     return value.evaluate(context) if isinstance(value, Deferred) else value
 
 
-@dataclass(frozen=True)
+@value_class
 class Pose:
     """A position (3,) [m] and an orientation (w, x, y, z), base frame.
 
@@ -95,7 +95,7 @@ class Orientation(enum.Enum):
     FREE = "free"  # position-only task (ORIENT FREE)
 
 
-@dataclass(frozen=True)
+@value_class
 class Step:
     """Something the interpreter does, with the place in the source it came from."""
 
@@ -107,7 +107,7 @@ class Step:
         return self.location.line
 
 
-@dataclass(frozen=True)
+@value_class
 class Move(Step):
     """A straight-line (or VIA) move of the tool point to ``target``.
 
@@ -132,7 +132,7 @@ class Move(Step):
     checked: bool = True
 
 
-@dataclass(frozen=True)
+@value_class
 class JointMove(Step):
     """A joint-space move to ``q`` (n,) [rad] (MOVE JOINTS, HOME), in ``duration`` [s]."""
 
@@ -140,7 +140,7 @@ class JointMove(Step):
     duration: float
 
 
-@dataclass(frozen=True)
+@value_class
 class Hold(Step):
     """Hold the current set-point for ``duration`` [s] (WAIT), with an optional push [N]."""
 
@@ -148,14 +148,14 @@ class Hold(Step):
     force: tuple[float, ...] | None = None
 
 
-@dataclass(frozen=True)
+@value_class
 class SetTool(Step):
     """Move the tool point to ``offset`` (3,) [m] in the flange frame (TOOL)."""
 
     offset: tuple[float, ...]
 
 
-@dataclass(frozen=True)
+@value_class
 class SetGains(Step):
     """Use the operational-space gains ``kp`` [1/s^2] and ``kv`` [1/s] from now on (GAINS)."""
 
@@ -163,14 +163,14 @@ class SetGains(Step):
     kv: float
 
 
-@dataclass(frozen=True)
+@value_class
 class Print(Step):
     """Write ``items`` (text, or values rendered at run time) to standard output."""
 
     items: tuple[Value, ...]
 
 
-@dataclass(frozen=True)
+@value_class
 class Bind(Step):
     """Store ``value`` (evaluated now, e.g. HERE) in run-time slot ``slot``."""
 
@@ -178,7 +178,7 @@ class Bind(Step):
     value: Deferred
 
 
-@dataclass(frozen=True)
+@value_class
 class Comply(Step):
     """Comply with ``constraint`` from now on (COMPLY ...).
 
@@ -193,12 +193,12 @@ class Comply(Step):
     speed: float = 0.2
 
 
-@dataclass(frozen=True)
+@value_class
 class Stiff(Step):
     """End compliance and hold the pose the arm is in (STIFF)."""
 
 
-@dataclass(frozen=True)
+@value_class
 class Avoid(Step):
     """Avoid obstacle ``name`` from now on (AVOID ...).
 
@@ -210,7 +210,7 @@ class Avoid(Step):
     obstacle: Value
 
 
-@dataclass(frozen=True)
+@value_class
 class Shift(Step):
     """Move obstacle ``name`` to ``target`` (3,) [m], or by ``offset``, over ``duration`` [s].
 
@@ -223,14 +223,14 @@ class Shift(Step):
     duration: float
 
 
-@dataclass(frozen=True)
+@value_class
 class Forget(Step):
     """Stop avoiding obstacle ``name`` (FORGET)."""
 
     name: str
 
 
-@dataclass(frozen=True)
+@value_class
 class Block(Step):
     """``body`` run ``count`` times over (a REPEAT whose passes are all alike).
 
@@ -264,7 +264,7 @@ def leaves(steps: tuple[Step, ...]) -> Iterator[Step]:
             stack.pop()
 
 
-@dataclass(frozen=True)
+@value_class
 class Plan:
     """A compiled program: its steps, and facts the compiler established about it.
 
