@@ -210,7 +210,8 @@ def _check(args: argparse.Namespace, stdin: TextIO, stdout: TextIO, stderr: Text
         from cosmos.lang.compiler import compile_source
 
     source, file = read_program(args.program, stdin)
-    plan = compile_source(source, file)
+    with _loading():  # (the tree and the plan of a long program: never collected, as loaded)
+        plan = compile_source(source, file)
     stdout.write(f"{file}: no errors ({plan.size:,} steps, about "
                  f"{plan.motion_time:.1f} s of motion)\n")
     return OK

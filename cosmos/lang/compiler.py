@@ -396,12 +396,18 @@ class Compiler:
         self._count_steps(1, step.location)
         self.steps.append(step)
 
-    def _count_steps(self, count: int, location: SourceLocation, why: str = "") -> None:
-        """Count ``count`` more steps run; more than MAX_STEPS in all is an error."""
+    def _count_steps(self, count: int, where: SourceLocation | S.Pos,
+                     why: Callable[[], str] | None = None) -> None:
+        """Count ``count`` more steps run; more than MAX_STEPS in all is an error.
+
+        The error is at ``where`` (a location, or a position in the program) and says
+        ``why()``, if given (both made only for the error).
+        """
         if self.executed + count > MAX_STEPS:
             self._overflow = True
-            raise CompileError(why or f"the program runs more than {MAX_STEPS:,} steps "
-                               "(procedures and REPEAT included)", location)
+            location = where if isinstance(where, SourceLocation) else self.location(where)
+            raise CompileError(why() if why else f"the program runs more than {MAX_STEPS:,} "
+                               "steps (procedures and REPEAT included)", location)
         self.executed += count
 
     # -- following the compiler's state through blocks -------------------------------------
@@ -723,6 +729,19 @@ class Compiler:
         Constants are finite; lengths are at most MAX_LENGTH, but for a ``direction``, whose
         length does not matter.
         """
+        if type(expr) is S.Number and shape == 0 and not direction:
+            # The common case, IN 2 S, SPEED 0.1: a number of the kind asked for, in range;
+            # anything else takes the general way below, and its error.
+            if expr.unit is None:
+                number = expr.value
+                if kind is not None and DEFAULT_FACTOR[kind] != 1.0:
+                    number = number * DEFAULT_FACTOR[kind]
+            else:
+                unit = UNITS.get(expr.unit.upper())
+                number = expr.value * unit[1] if unit is not None and unit[0] is kind \
+                    else math.inf
+            if kind is not Kind.LENGTH and number != math.inf or abs(number) <= MAX_LENGTH:
+                return number
         val = self.value(expr)
         if direction:
             val = Val(val.shape, None if val.kind is Kind.LENGTH else val.kind, val.const,
@@ -1090,8 +1109,8 @@ class Compiler:
             if not changed:
                 self._restore(before)  # (undo a drift below _SAME)
                 if size:
-                    self._count_steps(remaining * size, self.location(st.count.pos),
-                                      self._too_many(count, size))
+                    self._count_steps(remaining * size, st.count.pos,
+                                      lambda size=size: self._too_many(count, size))
                     self.steps.append(P.Block(location, tuple(body), remaining,
                                               remaining * size))
                 self.motion_time += remaining * (self.motion_time - before.motion_time)
@@ -1159,7 +1178,7 @@ class Compiler:
         key = (id(binding.value), self._state_key())
         known = self._expansions.get(key)
         if known is not None:  # called from this state before: the same steps again
-            self._count_steps(known.size, self.location(st.pos))
+            self._count_steps(known.size, st.pos)
             self.steps.extend(known.steps)
             self.motion_time += known.motion_time
             self._restore(known.after)

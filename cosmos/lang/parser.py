@@ -160,17 +160,21 @@ class _NodeError(Exception):
 
 # Lark types token positions as optional; tokens from its lexer always have them.
 
+#: ``S.Pos`` of a tuple of its four fields, made in C (``S.Pos(...)`` runs the named tuple's
+#: ``__new__`` in Python, and a long program has a Pos for each of its nodes).
+_new_pos: Any = functools.partial(tuple.__new__, S.Pos)
+
 
 def _pos(token: Token) -> S.Pos:
     """The span of one token."""
-    return S.Pos(token.line, token.column, token.end_line, token.end_column)  # type: ignore[arg-type]
+    return _new_pos((token.line, token.column, token.end_line, token.end_column))  # type: ignore[no-any-return]
 
 
 def _span(first: Any, last: Any) -> S.Pos:
     """The span from the start of ``first`` to the end of ``last`` (tokens or nodes)."""
     start = first if type(first) is Token else first.pos
     end = last if type(last) is Token else last.pos
-    return S.Pos(start.line, start.column, end.end_line, end.end_column)  # type: ignore[arg-type]
+    return _new_pos((start.line, start.column, end.end_line, end.end_column))  # type: ignore[no-any-return]
 
 
 def _value(option: _Option | None) -> Any:
@@ -429,7 +433,7 @@ class _ToSyntax(Transformer):
             raise _NodeError(f"number '{token}' is too large", _pos(token))
         end = unit or token
         return S.Number(value, None if unit is None else unit.upper(),
-                        S.Pos(token.line, token.column, end.end_line, end.end_column))  # type: ignore[arg-type]
+                        _new_pos((token.line, token.column, end.end_line, end.end_column)))
 
     def vector(self, lpar: Token, *rest: Any) -> S.Vector:
         # rest: component, ',', component, ..., ')' and maybe a unit

@@ -76,7 +76,7 @@ class Workspace:
             slack: how far [m] the wrist centre may move to make the position reachable
                 (the tool length, when the orientation is free).
         """
-        x, y, z = (float(c) for c in centre)
+        x, y, z = centre
         lateral = math.hypot(x, y)
         if lateral + slack < self.shoulder_offset - 1e-9:
             return (f"it is {lateral:.3f} m from the axis of joint 1, inside the arm's "
