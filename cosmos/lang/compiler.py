@@ -1110,7 +1110,7 @@ class Compiler:
                 self._restore(before)  # (undo a drift below _SAME)
                 if size:
                     self._count_steps(remaining * size, st.count.pos,
-                                      lambda size=size: self._too_many(count, size))
+                                      lambda: self._too_many(count, size))  # noqa: B023 (called here)
                     self.steps.append(P.Block(location, tuple(body), remaining,
                                               remaining * size))
                 self.motion_time += remaining * (self.motion_time - before.motion_time)
