@@ -1,6 +1,6 @@
 """Python's cycle collector, paused while a program is parsed or compiled.
 
-A syntax tree and a plan are made of tuples, frozen dataclasses and arrays that refer to one
+A syntax tree and a plan are made of tuples and value classes (cosmos._values) that refer to one
 another only downwards: they hold no reference cycles, and reference counting frees them.
 But a long program makes hundreds of thousands of them, and the collector, run every few
 hundred allocations, goes again and again through all that are alive: for a program of

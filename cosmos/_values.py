@@ -1,7 +1,7 @@
 """Immutable value classes: frozen dataclasses, cheaper to define and to make.
 
 The syntax tree, the plan and the source locations are many small immutable records. As
-frozen dataclasses, defining their 60 classes took 0.05-0.1 s of `cosmos check`'s start-up
+frozen dataclasses, defining their 59 classes took 0.05-0.1 s of `cosmos check`'s start-up
 (``dataclasses`` writes and compiles five or six functions per class, and makes each class
 twice for its slots), and each record cost three ``object.__setattr__`` calls a field to
 make. :func:`value_class` makes the same kind of class (fields from the annotations, in
