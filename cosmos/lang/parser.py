@@ -30,7 +30,6 @@ import math
 import re
 from bisect import bisect_right
 from collections.abc import Iterator
-from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import Any, NamedTuple, cast
@@ -42,6 +41,7 @@ from lark.lexer import PatternStr
 from lark.utils import TextSlice
 
 from cosmos._collector import paused
+from cosmos._values import value_class
 from cosmos.errors import ArgumentError, CosmosSyntaxError, SourceLocation
 from cosmos.lang import syntax as S
 from cosmos.lang.units import UNITS
@@ -121,7 +121,7 @@ def parse_all(
 # ---------------------------------------------------------------- building the tree
 
 
-@dataclass(frozen=True, slots=True)
+@value_class
 class _Option:
     """A keyword and its value inside a statement (``IN 2 S``), before it finds its field."""
 
@@ -130,7 +130,7 @@ class _Option:
     pos: S.Pos
 
 
-@dataclass(frozen=True, slots=True)
+@value_class
 class _BlockOpen:
     """A REPEAT or DEFINE line, until its END; ``argument`` is None on a line in error."""
 
@@ -139,7 +139,7 @@ class _BlockOpen:
     pos: S.Pos
 
 
-@dataclass(frozen=True, slots=True)
+@value_class
 class _BlockEnd:
     """An END line."""
 
@@ -160,17 +160,21 @@ class _NodeError(Exception):
 
 # Lark types token positions as optional; tokens from its lexer always have them.
 
+#: ``S.Pos`` of a tuple of its four fields, made in C (``S.Pos(...)`` runs the named tuple's
+#: ``__new__`` in Python, and a long program has a Pos for each of its nodes).
+_new_pos: Any = functools.partial(tuple.__new__, S.Pos)
+
 
 def _pos(token: Token) -> S.Pos:
     """The span of one token."""
-    return S.Pos(token.line, token.column, token.end_line, token.end_column)  # type: ignore[arg-type]
+    return _new_pos((token.line, token.column, token.end_line, token.end_column))  # type: ignore[no-any-return]
 
 
 def _span(first: Any, last: Any) -> S.Pos:
     """The span from the start of ``first`` to the end of ``last`` (tokens or nodes)."""
     start = first if type(first) is Token else first.pos
     end = last if type(last) is Token else last.pos
-    return S.Pos(start.line, start.column, end.end_line, end.end_column)  # type: ignore[arg-type]
+    return _new_pos((start.line, start.column, end.end_line, end.end_column))  # type: ignore[no-any-return]
 
 
 def _value(option: _Option | None) -> Any:
@@ -429,7 +433,7 @@ class _ToSyntax(Transformer):
             raise _NodeError(f"number '{token}' is too large", _pos(token))
         end = unit or token
         return S.Number(value, None if unit is None else unit.upper(),
-                        S.Pos(token.line, token.column, end.end_line, end.end_column))  # type: ignore[arg-type]
+                        _new_pos((token.line, token.column, end.end_line, end.end_column)))
 
     def vector(self, lpar: Token, *rest: Any) -> S.Vector:
         # rest: component, ',', component, ..., ')' and maybe a unit
@@ -546,7 +550,7 @@ def _deeper_than(node: Any, limit: int) -> S.Pos | None:
 
 def _children(node: Any) -> Iterator[Any]:
     """The nodes directly inside a node (its fields, and the items of its tuple fields)."""
-    for field in node.__slots__:
+    for field in node.__match_args__:
         value = getattr(node, field)
         for part in value if isinstance(value, tuple) else (value,):
             if hasattr(part, "pos"):

@@ -11,7 +11,9 @@ can report a failure where the user wrote it and the trace can say which line is
 
 Values that depend on the arm's live state (HERE, or names bound from it) are
 :class:`Deferred`: a function of the run's :class:`Context`, evaluated when the step starts.
-Everything else is a constant, already checked by the compiler.
+Everything else is a constant, already checked by the compiler: a float, or a vector as a
+tuple of floats (a :class:`Pose`'s position and orientation too). The interpreter makes
+arrays of them as it runs a step; the compiler, and so `cosmos check`, never loads numpy.
 """
 
 from __future__ import annotations
@@ -19,12 +21,13 @@ from __future__ import annotations
 import enum
 import itertools
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
-from typing import Any, Generic, Protocol, TypeVar
+from typing import TYPE_CHECKING, Any, Generic, Protocol, TypeVar
 
-import numpy as np
-
+from cosmos._values import value_class
 from cosmos.errors import SourceLocation
+
+if TYPE_CHECKING:
+    import numpy as np
 
 T = TypeVar("T")
 
@@ -35,6 +38,12 @@ MAX_LENGTH = 1000.0
 MAX_DURATION = 86_400.0
 #: The range of a move's SPEED [m/s]: at MIN_SPEED a move of a metre takes about 5 hours.
 MIN_SPEED, MAX_SPEED = 1e-4, 10.0
+#: Peak speed of a move's quintic time profile over its average: s'(1/2) = 15/8
+#: (:mod:`cosmos.plan.trajectory`).
+PROFILE_PEAK = 1.875
+
+#: A vector as the plan holds it: a tuple of floats (an array where the run time made it).
+Vector = Any
 
 
 class Context(Protocol):
@@ -47,7 +56,7 @@ class Context(Protocol):
         """A value bound at run time by a :class:`Bind` step."""
 
 
-@dataclass(frozen=True)
+@value_class
 class Deferred(Generic[T]):
     """A value known only at run time: ``evaluate(context)`` computes it.
 
@@ -68,12 +77,15 @@ def resolve(value: Value, context: Context) -> Any:
     return value.evaluate(context) if isinstance(value, Deferred) else value
 
 
-@dataclass(frozen=True)
+@value_class
 class Pose:
-    """A position (3,) [m] and an orientation (w, x, y, z), base frame."""
+    """A position (3,) [m] and an orientation (w, x, y, z), base frame.
 
-    position: np.ndarray
-    orientation: np.ndarray
+    Tuples of floats in a plan; arrays where the run time makes a pose (HERE).
+    """
+
+    position: Vector
+    orientation: Vector
 
 
 class Orientation(enum.Enum):
@@ -83,7 +95,7 @@ class Orientation(enum.Enum):
     FREE = "free"  # position-only task (ORIENT FREE)
 
 
-@dataclass(frozen=True)
+@value_class
 class Step:
     """Something the interpreter does, with the place in the source it came from."""
 
@@ -95,7 +107,7 @@ class Step:
         return self.location.line
 
 
-@dataclass(frozen=True)
+@value_class
 class Move(Step):
     """A straight-line (or VIA) move of the tool point to ``target``.
 
@@ -120,30 +132,30 @@ class Move(Step):
     checked: bool = True
 
 
-@dataclass(frozen=True)
+@value_class
 class JointMove(Step):
     """A joint-space move to ``q`` (n,) [rad] (MOVE JOINTS, HOME), in ``duration`` [s]."""
 
-    q: np.ndarray
+    q: tuple[float, ...]
     duration: float
 
 
-@dataclass(frozen=True)
+@value_class
 class Hold(Step):
     """Hold the current set-point for ``duration`` [s] (WAIT), with an optional push [N]."""
 
     duration: float
-    force: np.ndarray | None = None
+    force: tuple[float, ...] | None = None
 
 
-@dataclass(frozen=True)
+@value_class
 class SetTool(Step):
     """Move the tool point to ``offset`` (3,) [m] in the flange frame (TOOL)."""
 
-    offset: np.ndarray
+    offset: tuple[float, ...]
 
 
-@dataclass(frozen=True)
+@value_class
 class SetGains(Step):
     """Use the operational-space gains ``kp`` [1/s^2] and ``kv`` [1/s] from now on (GAINS)."""
 
@@ -151,14 +163,14 @@ class SetGains(Step):
     kv: float
 
 
-@dataclass(frozen=True)
+@value_class
 class Print(Step):
     """Write ``items`` (text, or values rendered at run time) to standard output."""
 
     items: tuple[Value, ...]
 
 
-@dataclass(frozen=True)
+@value_class
 class Bind(Step):
     """Store ``value`` (evaluated now, e.g. HERE) in run-time slot ``slot``."""
 
@@ -166,7 +178,7 @@ class Bind(Step):
     value: Deferred
 
 
-@dataclass(frozen=True)
+@value_class
 class Comply(Step):
     """Comply with ``constraint`` from now on (COMPLY ...).
 
@@ -181,12 +193,12 @@ class Comply(Step):
     speed: float = 0.2
 
 
-@dataclass(frozen=True)
+@value_class
 class Stiff(Step):
     """End compliance and hold the pose the arm is in (STIFF)."""
 
 
-@dataclass(frozen=True)
+@value_class
 class Avoid(Step):
     """Avoid obstacle ``name`` from now on (AVOID ...).
 
@@ -198,7 +210,7 @@ class Avoid(Step):
     obstacle: Value
 
 
-@dataclass(frozen=True)
+@value_class
 class Shift(Step):
     """Move obstacle ``name`` to ``target`` (3,) [m], or by ``offset``, over ``duration`` [s].
 
@@ -207,18 +219,18 @@ class Shift(Step):
 
     name: str
     target: Value | None
-    offset: np.ndarray | None
+    offset: tuple[float, ...] | None
     duration: float
 
 
-@dataclass(frozen=True)
+@value_class
 class Forget(Step):
     """Stop avoiding obstacle ``name`` (FORGET)."""
 
     name: str
 
 
-@dataclass(frozen=True)
+@value_class
 class Block(Step):
     """``body`` run ``count`` times over (a REPEAT whose passes are all alike).
 
@@ -252,7 +264,7 @@ def leaves(steps: tuple[Step, ...]) -> Iterator[Step]:
             stack.pop()
 
 
-@dataclass(frozen=True)
+@value_class
 class Plan:
     """A compiled program: its steps, and facts the compiler established about it.
 
