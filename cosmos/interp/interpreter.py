@@ -6,6 +6,12 @@ follows its trajectory, then holds the goal until it completes (the contract's t
 or its time runs out; a failure raises :class:`cosmos.errors.ExecutionError` naming the
 statement's line, with the arm left holding its pose.
 
+A guarded move (``MOVE ... UNTIL``) watches the wrist sensor's force at every tick: where its
+condition first holds the move stops, the tool held where it was then, and the program goes
+on; a guarded move that completes without it fails. A plain move that meets a surface with
+more than :data:`COLLISION_FORCE` is a collision: it fails naming the surface, the tool held
+on the surface.
+
 A protective stop of the servo loop (a joint over its speed limit, an obstacle inside a link:
 :class:`cosmos.servo.ProtectiveStop`) ends the statement the same way, after the arm has
 braked: a PUSH in progress ends, a compliance ends, the loop brakes the joints to rest within
@@ -25,7 +31,7 @@ import numpy as np
 from cosmos.control import TaskMode, geometry, shapes
 from cosmos.control import orientation as ori
 from cosmos.control.shapes import MARGIN
-from cosmos.errors import CosmosError, ExecutionError, Interrupted
+from cosmos.errors import CosmosError, ExecutionError, Interrupted, SourceLocation
 from cosmos.plan import plan as P
 from cosmos.plan.trajectory import (
     PROFILE_PEAK,
@@ -38,6 +44,16 @@ from cosmos.plan.trajectory import (
 )
 from cosmos.robot.workspace import Workspace
 from cosmos.servo import ProtectiveStop, ServoLoop
+
+
+#: A plain move that meets a surface with more than this force [N] has collided with it.
+COLLISION_FORCE = 50.0
+#: How long [s] the force must stay within 5 % of PRESS's for the statement to complete.
+PRESS_SETTLED = 0.05
+
+
+class _GuardMet(Exception):  # noqa: N818 (not an error: the condition a move waited for)
+    """A guarded move's condition held at the last tick."""
 
 
 @dataclass(frozen=True)
@@ -127,6 +143,11 @@ class Interpreter:
         self.mode = TaskMode.POSE
         self._joint_hold: np.ndarray | None = None
         self.constraint: np.ndarray | None = None
+        self._guard: P.Until | None = None  # the condition of the guarded move running
+        self.pressing: P.Press | None = None  # the PRESS in effect
+        self._collisions = False  # a plain move runs: watch for collisions with surfaces
+        self.stiffness: dict[str, float] = {}  # the surfaces' contact stiffness [N/m]
+        self._running: SourceLocation | None = None  # the location of the step running
         self._hold_setpoint()
 
     # -- the Context of deferred values ---------------------------------------------------
@@ -139,6 +160,14 @@ class Interpreter:
     def slot(self, index: int) -> object:
         """A value bound at run time."""
         return self.slots[index]
+
+    def force(self) -> np.ndarray:
+        """The wrist sensor's force on the tool (3,) [N], base frame (FORCE)."""
+        return np.array(self._sensed(), dtype=float)
+
+    def _sensed(self) -> np.ndarray:
+        """The sensor's reading at the last tick, as the loop handed it to the controller."""
+        return self.loop.arm.force_sensed
 
     # -- running --------------------------------------------------------------------------
     def run(self, plan: P.Plan) -> None:
@@ -155,6 +184,7 @@ class Interpreter:
     def execute(self, step: P.Step) -> None:
         """Execute one step (the loop's ``line`` says which, for observers)."""
         self.loop.line = step.line
+        self._running = step.location
         try:
             handler = self._handlers[type(step)]
         except KeyError:
@@ -197,6 +227,10 @@ class Interpreter:
             if step.relative:
                 position = start.position + position
             goal = P.Pose(self._in_range(position, step), start.orientation)
+        if self.pressing is not None:  # across the force's direction only
+            d = self.pressing.direction
+            goal = P.Pose(goal.position - d * float(d @ (goal.position - start.position)),
+                          goal.orientation)
         if self.constraint is not None:
             self._move_on_constraint(start, goal, step)
             return
@@ -242,9 +276,50 @@ class Interpreter:
             duration = self._duration(step, length, start, goal, mode)
             path = CartesianLine(start.position, start.orientation, goal.position,
                                  goal.orientation, duration)
-        self._follow(path, mode)
-        self.hold = goal
-        self._settle_cartesian(goal, mode, step, duration)
+        guard = step.until
+        if guard is None:
+            self._collisions = bool(self.stiffness) and self.pressing is None
+            try:
+                self._follow(path, mode)
+                self.hold = goal
+                self._settle_cartesian(goal, mode, step, duration)
+            finally:
+                self._collisions = False
+            return
+        self._guard = guard
+        try:
+            self._follow(path, mode)
+            self.hold = goal
+            self._settle_cartesian(goal, mode, step, duration)
+        except _GuardMet:
+            self._stop_guarded(mode, step)
+            return
+        finally:
+            self._guard = None
+        sensed = self._sensed()
+        raise ExecutionError(
+            f"the guarded move reached its target without {guard.words()}: the sensed force "
+            f"is {format_value(sensed)} N ({float(np.linalg.norm(sensed)):.2f} N)",
+            step.location)
+
+    def _stop_guarded(self, mode: TaskMode, step: P.Move) -> None:
+        """The guarded move's condition held: hold the tool where it was then, and let the
+        arm come to rest there (its servo decelerates it, within the torque limits)."""
+        position, orientation = self.here()
+        if mode is TaskMode.POSE:
+            orientation = ori.normalize_quat(self.loop.setpoint.orientation.copy())
+        self.hold = P.Pose(position, orientation)
+        self.mode = mode
+        self._joint_hold = None
+        self._hold_setpoint()
+        velocity = self.controller.tool_velocity
+        for _ in range(self._ticks(self.tol.settle) + 1):
+            self._tick()
+            if math.hypot(velocity[0], velocity[1], velocity[2]) <= self.tol.speed:
+                return
+        raise ExecutionError(f"the guarded move met {step.until.words()} "  # type: ignore[union-attr]
+                             f"but the arm did not come to rest within {self.tol.settle:g} s",
+                             step.location)
 
     def _duration(self, step: P.Move, length: float, start: P.Pose, goal: P.Pose,
                   mode: TaskMode) -> float:
@@ -296,6 +371,7 @@ class Interpreter:
     def _stiff(self, step: P.Stiff) -> None:
         self.controller.set_compliance(None)
         self.constraint = None
+        self._stop_pressing()
         position, orientation = self.here()
         if self.mode is TaskMode.POSE and self._joint_hold is None:
             orientation = self.hold.orientation  # the orientation was servoed: keep its set-point
@@ -303,6 +379,79 @@ class Interpreter:
         self._joint_hold = None
         self.mode = TaskMode.POSE
         self._hold_setpoint()
+
+    # -- force ----------------------------------------------------------------------------
+    def _press(self, step: P.Press) -> None:
+        """Press: along the direction until the tool touches, then until the force settles.
+
+        Fails (the arm holding where it is) when the force would take a joint's torque over
+        its limit at this posture, when nothing is touched within :data:`P.PRESS_REACH`, or
+        when the force does not settle within 5 % of its value in the settling allowance.
+        """
+        d, force = step.direction, step.force
+        self._check_press_torques(step)
+        self._stop_pressing()
+        start, _ = self.here()
+        if self._joint_hold is not None:
+            self.hold = P.Pose(start, self.hold.orientation)
+            self._joint_hold = None
+            self.mode = TaskMode.POSE
+        self._hold_setpoint()
+        self.controller.set_press(d, force, P.DEFAULT_STIFFNESS)
+        self.pressing = step
+        eedp, tol = self.controller.eedp, self.tol
+        sensed = self._sensed()
+        band, settled, need = 0.05 * force, 0, self._ticks(PRESS_SETTLED)
+        touched = False
+        travel = self._ticks(P.PRESS_REACH / self.controller.approach_speed)
+        for _ in range(travel + self._ticks(tol.settle)):
+            self._tick()
+            applied = -(d[0] * sensed[0] + d[1] * sensed[1] + d[2] * sensed[2])
+            if not touched:
+                if applied > P.CONTACT_FORCE:
+                    touched = True
+                    name = self.loop.arm.touching
+                    self.controller.set_press(d, force, self.stiffness.get(
+                        name, P.DEFAULT_STIFFNESS), touched=True)
+                elif float(d @ (eedp.position - start)) > P.PRESS_REACH:
+                    self._stop_pressing()
+                    self.hold_where_it_is()
+                    raise ExecutionError(
+                        f"PRESS found no contact within {P.PRESS_REACH * 1e3:.0f} mm along "
+                        f"{format_value(d)}; the arm holds where it is", step.location)
+                continue
+            settled = settled + 1 if abs(applied - force) <= band else 0
+            if settled >= need:
+                position, _ = self.here()
+                self.hold = P.Pose(position, self.hold.orientation)
+                self._hold_setpoint()
+                return
+        applied = -float(d @ sensed)
+        self._stop_pressing()
+        self.hold_where_it_is()
+        what = (f"the force is {applied:.2f} N, not within 5 % of {force:g} N" if touched
+                else "no contact was made")
+        raise ExecutionError(f"PRESS did not settle in {tol.settle:g} s: {what}; the arm "
+                             "holds where it is", step.location)
+
+    def _check_press_torques(self, step: P.Press) -> None:
+        """The torques the force needs at this posture, J^T f + g, within the limits."""
+        eedp = self.controller.eedp
+        need = eedp.J[0:3].T @ (step.force * step.direction) + eedp.gravity_torque
+        limit = self.controller.torque_limit
+        over = np.nonzero(np.abs(need) > limit)[0]
+        if over.size:
+            i = int(over[0])
+            raise ExecutionError(
+                f"PRESS {step.force:g} N is over the arm's capacity here: joint {i + 1} would "
+                f"need {abs(need[i]):.1f} N m with gravity, over its limit of {limit[i]:g} N m",
+                step.location)
+
+    def _stop_pressing(self) -> None:
+        """End the PRESS in effect, if any (the motion servo takes every direction again)."""
+        if self.pressing is not None:
+            self.controller.set_press(None)
+            self.pressing = None
 
     def _avoid_step(self, step: P.Avoid) -> None:
         self.controller.obstacles.add(step.name, self._in_range(P.resolve(step.obstacle, self),
@@ -317,7 +466,24 @@ class Interpreter:
         field.shift(step.name, target, self.loop.t, step.duration)
 
     def _forget(self, step: P.Forget) -> None:
+        if step.surface:
+            self.loop.arm.remove_surface(step.name)
+            self.stiffness.pop(step.name, None)
+            return
         self.controller.obstacles.remove(step.name)
+
+    def _surface(self, step: P.Surface) -> None:
+        row = self._in_range(P.resolve(step.shape, self), step)
+        depth = -geometry.signed_distance(row, self.here()[0])[0]
+        if depth > 0.0:
+            raise ExecutionError(f"the tool point is {depth * 1e3:.1f} mm inside surface "
+                                 f"'{step.name}' where it would appear", step.location)
+        add = getattr(self.loop.arm, "add_surface", None)
+        if add is None:
+            raise ExecutionError("this arm does not simulate surfaces (SURFACE needs the "
+                                 "simulator)", step.location)
+        add(step.name, row, step.stiffness, step.friction)
+        self.stiffness[step.name] = step.stiffness
 
     def _joint_move(self, step: P.JointMove) -> None:
         q_start = self._joint_hold if self._joint_hold is not None else self.loop.arm.q.copy()
@@ -404,6 +570,8 @@ class Interpreter:
         P.Avoid: _avoid_step,  # type: ignore[dict-item]
         P.Shift: _shift,  # type: ignore[dict-item]
         P.Forget: _forget,  # type: ignore[dict-item]
+        P.Surface: _surface,  # type: ignore[dict-item]
+        P.Press: _press,  # type: ignore[dict-item]
     }
 
     # -- helpers --------------------------------------------------------------------------
@@ -428,6 +596,31 @@ class Interpreter:
             raise
         if self.on_tick is not None:
             self.on_tick()
+        if self._guard is not None and self._guard.holds(self._sensed()):
+            raise _GuardMet
+        if self._collisions:
+            self._watch_collisions()
+
+    def _watch_collisions(self) -> None:
+        """A plain move pressing on a surface harder than COLLISION_FORCE has collided."""
+        contact = self.loop.arm.contact_force
+        size = math.hypot(contact[0], contact[1], contact[2])
+        if size <= COLLISION_FORCE:
+            return
+        name = self.loop.arm.touching or "?"
+        self._collisions = False
+        position, orientation = self.here()
+        # Held on the surface, not in it: out of it by the depth the force stands for.
+        back = contact / self.stiffness.get(name, P.DEFAULT_STIFFNESS)
+        self.hold = P.Pose(position + back, orientation if self.mode is TaskMode.POSE
+                           else self.hold.orientation)
+        self.mode, self._joint_hold = TaskMode.POSE, None
+        self._hold_setpoint()
+        raise ExecutionError(
+            f"collision: the tool met surface '{name}' with {size:.1f} N (more than the "
+            f"{COLLISION_FORCE:g} N of a plain move; a guarded move, MOVE ... UNTIL CONTACT, "
+            f"stops at the touch), at t = {self.loop.t:.3f} s; the arm holds on the surface",
+            self._running)
 
     def _brake(self) -> float:
         """After a protective stop: end the push and the compliance, brake, hold the joints.
@@ -439,6 +632,7 @@ class Interpreter:
             arm.apply_force(np.zeros(3))  # (the PUSH's statement is over)
         self.controller.set_compliance(None)
         self.constraint = None
+        self._stop_pressing()
         braking = self.loop.brake()
         self._joint_hold = arm.q.copy()
         self.mode = TaskMode.POSE

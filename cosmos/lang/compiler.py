@@ -106,7 +106,7 @@ class Val(NamedTuple):
 class Binding:
     """What a name stands for."""
 
-    kind: str  # "point", "frame", "number", "procedure", "obstacle"
+    kind: str  # "point", "frame", "number", "procedure", "obstacle", "surface"
     value: object
     pos: S.Pos
 
@@ -132,6 +132,7 @@ class _Snapshot(NamedTuple):
     tool: np.ndarray
     speed: float
     complying: bool
+    pressing: bool
     obstacles: tuple[tuple[str, np.ndarray | None], ...]
     writes: int  # len(Compiler._writes) then
     motion_time: float
@@ -222,7 +223,9 @@ class Compiler:
         self.tool = np.zeros(3)
         self.motion_time = 0.0
         self.complying = False
+        self.pressing = False  # a PRESS is in effect (until STIFF)
         self.obstacles: dict[str, np.ndarray | None] = {}  # rows where known statically
+        self.surfaces: dict[str, np.ndarray | None] = {}  # shapes where known statically
         self._calls: list[str] = []
         self._overflow = False
         self.executed = 0  # steps the plan runs so far, blocks unrolled
@@ -260,9 +263,9 @@ class Compiler:
         Args:
             program: the new statements; its ``source`` is the text their positions refer to.
         """
-        saved = (dict(self.names), dict(self.obstacles), self.slots, self.speed, self.tool,
-                 self.complying, self.position, self.orientation, self.executed,
-                 self.motion_time)
+        saved = (dict(self.names), dict(self.obstacles), dict(self.surfaces), self.slots,
+                 self.speed, self.tool, self.complying, self.pressing, self.position,
+                 self.orientation, self.executed, self.motion_time)
         start, errors_before, writes = len(self.steps), len(self.errors), len(self._writes)
         self.program = program
         self.lines = S.source_lines(program.source)
@@ -275,8 +278,9 @@ class Compiler:
         if new_errors:
             del self.steps[start:]
             del self.errors[errors_before:]
-            (self.names, self.obstacles, self.slots, self.speed, self.tool, self.complying,
-             self.position, self.orientation, self.executed, self.motion_time) = saved
+            (self.names, self.obstacles, self.surfaces, self.slots, self.speed, self.tool,
+             self.complying, self.pressing, self.position, self.orientation, self.executed,
+             self.motion_time) = saved
             del self._writes[writes:]
             self._expansions.clear()  # some may hold names that are rolled back
             new_errors.sort(key=lambda e: (e.line or 0, e.column or 0))
@@ -356,14 +360,15 @@ class Compiler:
     # -- following the compiler's state through blocks -------------------------------------
     def _snapshot(self) -> _Snapshot:
         return _Snapshot(self.position, self.orientation, self.tool, self.speed,
-                         self.complying, tuple(self.obstacles.items()), len(self._writes),
-                         self.motion_time)
+                         self.complying, self.pressing, tuple(self.obstacles.items()),
+                         len(self._writes), self.motion_time)
 
     def _restore(self, state: _Snapshot) -> None:
         """Take the followed pose and settings of ``state`` (not its names)."""
         self.position, self.orientation, self.tool = state.position, state.orientation, \
             state.tool
-        self.speed, self.complying = state.speed, state.complying
+        self.speed, self.complying, self.pressing = state.speed, state.complying, \
+            state.pressing
         self.obstacles = dict(state.obstacles)
 
     def _changes_since(self, state: _Snapshot) -> list[str]:
@@ -378,6 +383,8 @@ class Compiler:
             changed.append("SPEED")
         if self.complying != state.complying:
             changed.append("the compliance")
+        if self.pressing != state.pressing:
+            changed.append("the pressing")
         now = self.obstacles
         if len(now) != len(state.obstacles) or not all(
                 name in now and _close(now[name], row) for name, row in state.obstacles):
@@ -398,7 +405,7 @@ class Compiler:
 
         obstacles = tuple((name, raw(row)) for name, row in self.obstacles.items())
         return (raw(self.position), raw(self.orientation), raw(self.tool), self.speed,
-                self.complying, obstacles, len(self._writes))
+                self.complying, self.pressing, obstacles, len(self._writes))
 
     def _forget_statics(self) -> None:
         """Stop following the pose and the obstacles' places: the run time checks them."""
@@ -430,7 +437,7 @@ class Compiler:
         if old is not None and old.kind != kind:
             raise self._error(f"'{name}' is already a {old.kind} (line {old.pos.line}); "
                               f"it cannot be redefined as a {kind}", pos)
-        if old is not None and kind in ("obstacle", "procedure"):
+        if old is not None and kind in ("obstacle", "procedure", "surface"):
             raise self._error(f"{kind} '{name}' is already defined at line {old.pos.line}", pos)
         self._writes.append((name, old))
         self.names[name] = Binding(kind, value, pos)
@@ -541,6 +548,9 @@ class Compiler:
 
     def _eval_Here(self, expr: S.Here) -> Val:
         return Val(3, Kind.LENGTH, None, lambda ctx: ctx.here()[0], expr.pos)
+
+    def _eval_Force(self, expr: S.Force) -> Val:
+        return Val(3, Kind.FORCE, None, lambda ctx: ctx.force(), expr.pos)
 
     def _eval_Neg(self, expr: S.Neg) -> Val:
         val = self.value(expr.operand)
@@ -653,7 +663,7 @@ class Compiler:
 
     _evaluators: dict[type, Callable[[Compiler, S.Expr], Val]] = {
         S.Number: _eval_Number, S.Vector: _eval_Vector, S.Name: _eval_Name,  # type: ignore[dict-item]
-        S.Here: _eval_Here, S.Neg: _eval_Neg, S.BinOp: _eval_BinOp,  # type: ignore[dict-item]
+        S.Here: _eval_Here, S.Force: _eval_Force, S.Neg: _eval_Neg, S.BinOp: _eval_BinOp,  # type: ignore[dict-item]
     }
 
     # -- expecting a kind of value --------------------------------------------------------
@@ -703,7 +713,8 @@ class Compiler:
                               "HERE", val.pos)
         return float(val.const) if shape == 0 else np.asarray(val.const, dtype=float)  # type: ignore[arg-type]
 
-    def _positive(self, expr: S.Expr, kind: Kind, what: str, allow_zero: bool = False) -> float:
+    def _positive(self, expr: S.Expr, kind: Kind | None, what: str,
+                  allow_zero: bool = False) -> float:
         number = float(self.constant(expr, kind, 0, what))
         if not math.isfinite(number) or number < 0 or (number == 0 and not allow_zero):
             bound = "at least 0" if allow_zero else "more than 0"
@@ -842,11 +853,12 @@ class Compiler:
         goal = target.position if isinstance(target, P.Pose) else target
         in_mm = (lambda: goal / 1000.0) if val.kind is None and isinstance(  # type: ignore[operator]
             goal, np.ndarray) else None
-        checked = self._check_path(goal, orientation, free, vias, st, in_mm)
+        until = self._until(st.until, goal)
+        checked = self._check_path(goal, orientation, free, vias, st, in_mm, until is not None)
         mode = P.Orientation.FREE if free else P.Orientation.HOLD
         self._add(P.Move(self.location(st.pos), target, False, mode, tuple(vias), duration,
-                         speed, checked))
-        self._moved(goal, orientation, duration, speed, st.pos)
+                         speed, checked, until))
+        self._moved(goal, orientation, duration, speed, st.pos, until is not None)
 
     def _frame(self, position: Val, quat: np.ndarray, bind_at: S.Pos | None = None) -> Any:
         """A pose of ``position`` and ``quat``: a constant, or deferred.
@@ -876,16 +888,46 @@ class Compiler:
         start = self.position
         in_mm = (lambda: start + delta / 1000.0) if written.kind is None and start is not None \
             else None  # type: ignore[operator]
-        checked = self._check_path(goal, self.orientation, False, [], st, in_mm)
+        if st.until is not None and not delta.any():
+            raise self._error("a guarded move must move: MOVE BY (0, 0, 0) goes nowhere to "
+                              "meet its condition", st.offset.pos)
+        until = self._until(st.until, goal)
+        checked = self._check_path(goal, self.orientation, False, [], st, in_mm,
+                                   until is not None)
         self._add(P.Move(self.location(st.pos), delta, True, P.Orientation.HOLD, (), duration,
-                         speed, checked))
-        self._moved(goal, self.orientation, duration, speed, st.pos)
+                         speed, checked, until))
+        self._moved(goal, self.orientation, duration, speed, st.pos, until is not None)
+
+    def _until(self, until: S.Until | None, goal: object) -> P.Until | None:
+        """A guarded move's condition; a move known to go nowhere cannot be guarded."""
+        if until is None:
+            return None
+        if self.pressing:
+            raise self._error("a guarded move while pressing would stop at once (the force is "
+                              "held): STIFF first", until.pos)
+        if isinstance(goal, np.ndarray) and self.position is not None and not self.complying \
+                and math.dist(goal, self.position) < 1e-9:
+            raise self._error("a guarded move must move: its target is where the arm already "
+                              "is", until.pos)
+        if until.threshold is None:
+            return P.Until(P.CONTACT_FORCE, None, contact=True)
+        threshold = self._positive(until.threshold, Kind.FORCE, "the force of UNTIL")
+        if threshold > P.MAX_FORCE:
+            raise self._error(f"a guarded move may wait for at most {P.MAX_FORCE:g} N, found "
+                              f"{threshold:g} N", until.threshold.pos)
+        along = None if until.along is None else self._direction(until.along, "ALONG")
+        return P.Until(threshold, along)
 
     def _moved(self, goal: object, orientation: np.ndarray | None, duration: float | None,
-               speed: float, pos: S.Pos) -> None:
-        """Follow the held pose after a move, and the motion time."""
+               speed: float, pos: S.Pos, guarded: bool = False) -> None:
+        """Follow the held pose after a move, and the motion time.
+
+        A guarded move stops where its condition holds: where that is, only the run knows.
+        """
         start = self.position
         self.position = goal if isinstance(goal, np.ndarray) and not self.complying else None
+        if guarded:
+            self.position = None
         self.orientation = orientation
         if duration is not None:
             self.motion_time += duration
@@ -899,15 +941,19 @@ class Compiler:
 
     def _check_path(self, goal: object, orientation: np.ndarray | None, free: bool,
                     vias: list[object], st: S.Stmt,
-                    in_mm: Callable[[], np.ndarray] | None = None) -> bool:
+                    in_mm: Callable[[], np.ndarray] | None = None,
+                    guarded: bool = False) -> bool:
         """Check a move's target (and via points) against the reach, where known statically.
 
         ``in_mm`` gives where the move would go were its lengths, written without a unit, in
         millimetres: if the target is out of reach and that is not, the message says so.
+        A plain move's target must not be inside a surface; a ``guarded`` one's may be (it
+        stops where it meets it).
         Returns True if the whole move was checked, False if the run time must check it.
         """
-        if self.complying:
-            return False  # the target is projected on the constraint when the move starts
+        if self.complying or self.pressing:
+            return False  # the target is projected on the constraint (or across the force's
+            # direction) when the move starts
         tooled = bool(self.tool.any())
         rotation = None
         if tooled and not free and orientation is not None:
@@ -929,6 +975,8 @@ class Compiler:
                 raise self._error(f"target {self._show(point)} is out of reach: {problem}"
                                   f"{hint}", st.pos)
             self._check_obstacles(point, st)
+            if not guarded:
+                self._check_surfaces(point, st)
         if self.position is not None and isinstance(goal, np.ndarray) and not vias:
             self._check_line(self.position, goal, st)
         return complete
@@ -1211,7 +1259,36 @@ class Compiler:
     def _Stiff(self, st: S.Stiff) -> None:
         self._add(P.Stiff(self.location(st.pos)))
         self.complying = False
+        self.pressing = False
         self.position = None  # it holds where the arm is
+
+    def _Press(self, st: S.Press) -> None:
+        force = self._positive(st.force, Kind.FORCE, "PRESS")
+        if force > P.MAX_FORCE:
+            raise self._error(f"PRESS may press with at most {P.MAX_FORCE:g} N, found "
+                              f"{force:g} N", st.force.pos)
+        direction = self._direction(st.along, "ALONG")
+        if self.position is not None:
+            problem = self._press_problem(self.position, direction, force)
+            if problem:
+                raise self._error(problem, st.force.pos)
+        self._add(P.Press(self.location(st.pos), force, direction))
+        self.pressing = True
+        self.position = None  # it goes along the direction until it touches
+
+    def _press_problem(self, position: np.ndarray, direction: np.ndarray,
+                       force: float) -> str | None:
+        """Why the arm cannot press with ``force`` along ``direction`` at ``position``, or None.
+
+        An estimate that needs no posture: joint 1 turns about the base's z axis, so the
+        torque the force needs there is exactly (p x f d)_z whatever the other joints are.
+        """
+        torque = abs(force * (position[0] * direction[1] - position[1] * direction[0]))
+        limit = float(self.robot.torque_limit[0])
+        if torque > limit:
+            return (f"a force of {force:g} N along this direction needs {torque:.1f} N m at "
+                    f"joint 1 here, more than its limit of {limit:g} N m")
+        return None
 
     def _Push(self, st: S.Push) -> None:
         force = self.constant(st.force, Kind.FORCE, 3, "PUSH")
@@ -1305,10 +1382,87 @@ class Compiler:
         self._add(P.Shift(self.location(st.pos), st.name, target, offset, duration))
 
     def _Forget(self, st: S.Forget) -> None:
-        self._obstacle(st.name, st.pos)
+        binding = self._lookup(st.name, st.pos)
+        if binding.kind not in ("obstacle", "surface"):
+            raise self._error(f"'{st.name}' is a {binding.kind}, not an obstacle or a surface",
+                              st.pos)
         self._writes.append((st.name, self.names.pop(st.name)))
         self.obstacles.pop(st.name, None)
-        self._add(P.Forget(self.location(st.pos), st.name))
+        self.surfaces.pop(st.name, None)
+        self._add(P.Forget(self.location(st.pos), st.name, binding.kind == "surface"))
+
+    # -- surfaces --------------------------------------------------------------------------
+    def _surface(self, st: S.SurfacePlane | S.SurfaceBox | S.SurfaceSphere, kind: str,
+                 origin: S.Expr, **fields: Any) -> None:
+        if st.name in self.names:  # (kind and redefinition as for any name)
+            self._define(st.name, "surface", None, st.pos)
+        at = self._point(origin, "the surface's position")
+        stiffness = P.DEFAULT_STIFFNESS if st.stiffness is None else \
+            self._positive(st.stiffness, Kind.STIFFNESS, "STIFFNESS")
+        if not P.MIN_STIFFNESS <= stiffness <= P.MAX_STIFFNESS:
+            raise self._error(f"STIFFNESS must be from {P.MIN_STIFFNESS:g} to "
+                              f"{P.MAX_STIFFNESS:g} N/m (the stiffest the simulator integrates "
+                              f"stably at its step), found {stiffness:g} N/m",
+                              st.stiffness.pos)  # type: ignore[union-attr]
+        friction = P.DEFAULT_FRICTION if st.friction is None else \
+            self._positive(st.friction, None, "FRICTION", allow_zero=True)
+        if friction > P.MAX_FRICTION:
+            raise self._error(f"FRICTION must be at most {P.MAX_FRICTION:g}, found {friction:g}",
+                              st.friction.pos)  # type: ignore[union-attr]
+        if at.is_const:
+            shape: Any = shapes.obstacle_row(kind, at.const, **fields)
+            static: np.ndarray | None = shape
+        else:
+            fn = at.deferred
+            assert fn is not None
+            shape = P.Deferred(lambda ctx: shapes.obstacle_row(kind, fn(ctx),
+                                                               **fields))
+            static = None
+        self._define(st.name, "surface", st, st.pos)
+        self.surfaces[st.name] = static
+        if static is not None and self.position is not None and not self.complying:
+            depth = self._depth_in(static, self.position)
+            if depth > 0.0:
+                raise self._error(f"the tool point {self._show(self.position)} would be "
+                                  f"{depth * 1e3:.1f} mm inside surface '{st.name}' when it "
+                                  "appears", st.pos)
+        self._add(P.Surface(self.location(st.pos), st.name, shape, stiffness, friction))
+
+    def _SurfacePlane(self, st: S.SurfacePlane) -> None:
+        self._surface(st, "plane", st.through, axis=self._direction(st.normal, "NORMAL"))
+
+    def _SurfaceBox(self, st: S.SurfaceBox) -> None:
+        size = self.constant(st.size, Kind.LENGTH, 3, "SIZE")
+        if np.any(size <= 0):
+            raise self._error(f"a box needs three sizes more than 0, found {self._show(size)}",
+                              st.size.pos)
+        rotation = np.eye(3) if st.orientation is None else \
+            ori.matrix_from_quat(self._orientation(st.orientation))
+        self._surface(st, "box", st.center, size=size, rotation=rotation)
+
+    def _SurfaceSphere(self, st: S.SurfaceSphere) -> None:
+        self._surface(st, "sphere", st.center,
+                      radius=self._positive(st.radius, Kind.LENGTH, "RADIUS"))
+
+    @staticmethod
+    def _depth_in(row: np.ndarray, point: np.ndarray) -> float:
+        """How deep ``point`` is inside the solid of ``row`` [m] (0 or less: outside)."""
+        from cosmos.control import geometry  # compiled code: only for programs with surfaces
+
+        return -geometry.signed_distance(row, point)[0]
+
+    def _check_surfaces(self, point: np.ndarray, st: S.Stmt) -> None:
+        """A plain move's target inside a surface (known statically) is an error: the move
+        would press into it (a guarded move, UNTIL, stops where it meets it)."""
+        for name, row in self.surfaces.items():
+            if row is None:
+                continue
+            depth = self._depth_in(row, point)
+            if depth > 0.0:
+                raise self._error(
+                    f"target {self._show(point)} is {depth * 1e3:.1f} mm inside surface "
+                    f"'{name}': a plain move would drive the tool into it (a guarded move, "
+                    "MOVE ... UNTIL CONTACT, stops where it meets it)", st.pos)
 
     def _check_obstacles(self, point: np.ndarray, st: S.Stmt) -> None:
         """A target inside an obstacle or its margin is an error (obstacles known statically).

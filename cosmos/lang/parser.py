@@ -256,12 +256,26 @@ class _ToSyntax(Transformer):
             _value(found.get("SPEED")),
             _value(found.get("VIA")) or (),
             _span(move, options[-1] if options else target),
+            _value(found.get("UNTIL")),
         )
 
     def move_by(self, move: Token, _by: Token, offset: S.Expr, *options: _Option) -> S.MoveBy:
         found = _collect(options)
         span = _span(move, options[-1] if options else offset)
-        return S.MoveBy(offset, _value(found.get("IN")), _value(found.get("SPEED")), span)
+        return S.MoveBy(offset, _value(found.get("IN")), _value(found.get("SPEED")), span,
+                        _value(found.get("UNTIL")))
+
+    def until_option(self, keyword: Token, condition: S.Until) -> _Option:
+        until = S.Until(condition.threshold, condition.along, _span(keyword, condition))
+        return _Option("UNTIL", until, until.pos)
+
+    def until_contact(self, keyword: Token) -> S.Until:
+        return S.Until(None, None, _pos(keyword))
+
+    def until_force(self, keyword: Token, *rest: Any) -> S.Until:
+        # rest: [ALONG, direction,] '>', threshold
+        along = rest[1] if len(rest) == 4 else None
+        return S.Until(rest[-1], along, _span(keyword, rest[-1]))
 
     def move_joints(
         self, move: Token, _joints: Token, joints: S.Expr, duration: _Option | None = None
@@ -279,6 +293,7 @@ class _ToSyntax(Transformer):
 
     # Every option made of one keyword and one value is built alike.
     speed_option = orient_option = shift_to = shift_by = length = margin = damping = in_option
+    stiffness = friction = in_option
 
     def via_option(self, keyword: Token, *points_and_commas: Any) -> _Option:
         points = points_and_commas[::2]
@@ -392,6 +407,39 @@ class _ToSyntax(Transformer):
     def forget(self, keyword: Token, name: Token) -> S.Forget:
         return S.Forget(name.value, _span(keyword, name))
 
+    # contact
+
+    def surface_plane(
+        self, surface: Token, name: Token, _kind: Token,
+        _through: Token, through: S.Expr, _normal: Token, normal: S.Expr, *options: _Option,
+    ) -> S.SurfacePlane:
+        found = _collect(options)
+        return S.SurfacePlane(name.value, through, normal, _value(found.get("STIFFNESS")),
+                              _value(found.get("FRICTION")),
+                              _span(surface, options[-1] if options else normal))
+
+    def surface_box(
+        self, surface: Token, name: Token, _kind: Token,
+        _center: Token, center: S.Expr, _size: Token, size: S.Expr, *rest: Any,
+    ) -> S.SurfaceBox:
+        orientation = rest[0] if rest and not isinstance(rest[0], _Option) else None
+        found = _collect(rest[1:] if orientation is not None else rest)
+        return S.SurfaceBox(name.value, center, size, orientation,
+                            _value(found.get("STIFFNESS")), _value(found.get("FRICTION")),
+                            _span(surface, rest[-1] if rest else size))
+
+    def press(self, keyword: Token, force: S.Expr, _along: Token, along: S.Expr) -> S.Press:
+        return S.Press(force, along, _span(keyword, along))
+
+    def surface_sphere(
+        self, surface: Token, name: Token, _kind: Token,
+        _center: Token, center: S.Expr, _radius: Token, radius: S.Expr, *options: _Option,
+    ) -> S.SurfaceSphere:
+        found = _collect(options)
+        return S.SurfaceSphere(name.value, center, radius, _value(found.get("STIFFNESS")),
+                               _value(found.get("FRICTION")),
+                               _span(surface, options[-1] if options else radius))
+
     # control and output
 
     def repeat(self, keyword: Token, count: S.Expr) -> _BlockOpen:
@@ -445,6 +493,9 @@ class _ToSyntax(Transformer):
 
     def here(self, token: Token) -> S.Here:
         return S.Here(_pos(token))
+
+    def force(self, token: Token) -> S.Force:
+        return S.Force(_pos(token))
 
     def neg(self, minus: Token, operand: S.Expr) -> S.Expr:
         if type(operand) is S.Number:  # a literal: -0.5 is a number
@@ -1061,11 +1112,11 @@ _LEX = re.compile(r"""
       (?P<NUMBER>(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?)
     | (?P<word>[A-Za-z_][A-Za-z0-9_]*)
     | (?P<STRING>"(?:[^"\\]|\\.)*")
-    | (?P<mark>[(),=+\-*/])
+    | (?P<mark>[(),=+\-*/>])
     | (?P<comment>\#.*) | (?P<end>$) )
 """, re.VERBOSE | re.ASCII)
 # A unit may follow a number or a closing parenthesis (as the grammar's UNIT terminal).
-_LEX_UNIT = re.compile(r"(?:mm/s|m/s|mm|cm|deg|rad|ms|m|s|n)(?![A-Za-z0-9_])",
+_LEX_UNIT = re.compile(r"(?:mm/s|m/s|n/mm|n/m|mm|cm|deg|rad|ms|m|s|n)(?![A-Za-z0-9_])",
                        re.IGNORECASE | re.ASCII)
 
 

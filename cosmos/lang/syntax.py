@@ -71,6 +71,13 @@ class Here:
 
 
 @dataclass(frozen=True, slots=True)
+class Force:
+    """``FORCE``: the force the wrist sensor reads at run time [N], base frame."""
+
+    pos: Pos
+
+
+@dataclass(frozen=True, slots=True)
 class BinOp:
     """``left op right`` with ``op`` one of ``+ - * /``."""
 
@@ -158,6 +165,7 @@ class MoveTo:
         duration: the time the move takes, or None.
         speed: the Cartesian speed of the move, or None (at most one of duration and speed).
         via: the points passed through without stopping, in order.
+        until: a guarded move's condition (UNTIL ...), or None.
     """
 
     target: Expr
@@ -166,15 +174,31 @@ class MoveTo:
     speed: Expr | None
     via: tuple[Expr, ...]
     pos: Pos
+    until: Until | None = None  # a guarded move's condition
 
 
 @dataclass(frozen=True, slots=True)
 class MoveBy:
-    """``MOVE BY offset [IN duration | SPEED speed]``: relative to the current position."""
+    """``MOVE BY offset [IN duration | SPEED speed] [UNTIL ...]``: relative to where it is."""
 
     offset: Expr
     duration: Expr | None
     speed: Expr | None
+    pos: Pos
+    until: Until | None = None  # a guarded move's condition
+
+
+@dataclass(frozen=True, slots=True)
+class Until:
+    """``UNTIL CONTACT``, ``UNTIL FORCE > threshold``, ``UNTIL FORCE ALONG d > threshold``.
+
+    Attributes:
+        threshold: the force [N] the sensed force must exceed, or None for CONTACT.
+        along: the direction the force is measured along, or None for its magnitude.
+    """
+
+    threshold: Expr | None
+    along: Expr | None
     pos: Pos
 
 
@@ -372,9 +396,58 @@ class Shift:
 
 @dataclass(frozen=True, slots=True)
 class Forget:
-    """``FORGET name``: stop avoiding the obstacle."""
+    """``FORGET name``: stop avoiding the obstacle, or remove the surface."""
 
     name: str
+    pos: Pos
+
+
+# ---------------------------------------------------------------- contact
+
+
+@dataclass(frozen=True, slots=True)
+class SurfacePlane:
+    """``SURFACE name PLANE THROUGH p NORMAL n [STIFFNESS k] [FRICTION mu]``: solid below."""
+
+    name: str
+    through: Expr
+    normal: Expr
+    stiffness: Expr | None
+    friction: Expr | None
+    pos: Pos
+
+
+@dataclass(frozen=True, slots=True)
+class SurfaceBox:
+    """``SURFACE name BOX CENTER c SIZE s [RPY (r, p, y)] [STIFFNESS k] [FRICTION mu]``."""
+
+    name: str
+    center: Expr
+    size: Expr
+    orientation: Orientation | None
+    stiffness: Expr | None
+    friction: Expr | None
+    pos: Pos
+
+
+@dataclass(frozen=True, slots=True)
+class SurfaceSphere:
+    """``SURFACE name SPHERE CENTER c RADIUS r [STIFFNESS k] [FRICTION mu]``."""
+
+    name: str
+    center: Expr
+    radius: Expr
+    stiffness: Expr | None
+    friction: Expr | None
+    pos: Pos
+
+
+@dataclass(frozen=True, slots=True)
+class Press:
+    """``PRESS force ALONG direction``: force control along the direction, motion across it."""
+
+    force: Expr
+    along: Expr
     pos: Pos
 
 
@@ -426,7 +499,7 @@ class Program:
     file: str
 
 
-Expr = Number | Vector | Name | Here | BinOp | Neg
+Expr = Number | Vector | Name | Here | Force | BinOp | Neg
 Orientation = Rpy | Quat
 Stmt = (
     PointDef | FrameDef | LetDef
@@ -434,6 +507,7 @@ Stmt = (
     | Speed | Gains | Tool
     | ComplyLine | ComplyPlane | ComplyCircle | ComplySphere | Stiff | Push
     | AvoidSphere | AvoidCylinder | AvoidBox | AvoidCone | AvoidPlane | Shift | Forget
+    | SurfacePlane | SurfaceBox | SurfaceSphere | Press
     | Repeat | Define | Call | Print
 )
 

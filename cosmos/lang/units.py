@@ -1,8 +1,8 @@
 """Units of the language, converted to SI at the edge: the only place other units exist.
 
-Every unit belongs to a kind (length, angle, time, force, speed). A value written without a
-unit takes the default unit of the kind its place expects: metres, degrees, seconds,
-newtons, metres per second.
+Every unit belongs to a kind (length, angle, time, force, speed, stiffness). A value written
+without a unit takes the default unit of the kind its place expects: metres, degrees,
+seconds, newtons, metres per second, newtons per metre.
 """
 
 from __future__ import annotations
@@ -19,6 +19,7 @@ class Kind(enum.Enum):
     TIME = "time"
     FORCE = "force"
     SPEED = "speed"
+    STIFFNESS = "stiffness"
 
     @property
     def article(self) -> str:
@@ -38,6 +39,8 @@ UNITS: dict[str, tuple[Kind, float]] = {
     "N": (Kind.FORCE, 1.0),
     "M/S": (Kind.SPEED, 1.0),
     "MM/S": (Kind.SPEED, 1e-3),
+    "N/M": (Kind.STIFFNESS, 1.0),
+    "N/MM": (Kind.STIFFNESS, 1e3),
 }
 
 #: The factor to SI of each kind's default unit (for values written without a unit).
@@ -47,6 +50,7 @@ DEFAULT_FACTOR: dict[Kind, float] = {
     Kind.TIME: 1.0,  # s
     Kind.FORCE: 1.0,  # N
     Kind.SPEED: 1.0,  # m/s
+    Kind.STIFFNESS: 1.0,  # N/m
 }
 
 #: Unit words of each kind, for messages.

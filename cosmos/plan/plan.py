@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import enum
 import itertools
+import math
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any, Generic, Protocol, TypeVar
@@ -35,6 +36,18 @@ MAX_LENGTH = 1000.0
 MAX_DURATION = 86_400.0
 #: The range of a move's SPEED [m/s]: at MIN_SPEED a move of a metre takes about 5 hours.
 MIN_SPEED, MAX_SPEED = 1e-4, 10.0
+#: A surface's stiffness [N/m]: from soft foam to what the simulator integrates stably at its
+#: step (docs/controller.md, "Contact").
+MIN_STIFFNESS, MAX_STIFFNESS = 100.0, 200_000.0
+DEFAULT_STIFFNESS = 50_000.0
+#: A surface's Coulomb friction coefficient: the default, and the largest.
+DEFAULT_FRICTION, MAX_FRICTION = 0.3, 5.0
+#: The sensed force [N] above which CONTACT holds.
+CONTACT_FORCE = 2.0
+#: The largest force [N] a guarded move may wait for, and PRESS may press with.
+MAX_FORCE = 1000.0
+#: How far [m] PRESS may go along its direction to find the contact.
+PRESS_REACH = 0.2
 
 
 class Context(Protocol):
@@ -45,6 +58,9 @@ class Context(Protocol):
 
     def slot(self, index: int) -> object:
         """A value bound at run time by a :class:`Bind` step."""
+
+    def force(self) -> np.ndarray:
+        """The wrist sensor's force on the tool (3,) [N], base frame, as the world exerts it."""
 
 
 @dataclass(frozen=True)
@@ -118,6 +134,41 @@ class Move(Step):
     duration: float | None = None
     speed: float = 0.2
     checked: bool = True
+    until: Until | None = None
+
+
+@dataclass(frozen=True)
+class Until:
+    """A guarded move's condition on the sensed force: it holds when the force's size, or its
+    component along ``along`` (a unit vector), is over ``threshold`` [N].
+
+    Attributes:
+        threshold: [N].
+        along: a unit direction (3,), or None for the force's size.
+        contact: the condition is CONTACT (the size over :data:`CONTACT_FORCE`).
+    """
+
+    threshold: float
+    along: np.ndarray | None = None
+    contact: bool = False
+
+    def holds(self, force: np.ndarray) -> bool:
+        """Whether the condition holds for the sensed ``force`` (3,) [N]."""
+        if self.along is None:
+            value = math.sqrt(force[0] * force[0] + force[1] * force[1] + force[2] * force[2])
+        else:
+            along = self.along
+            value = force[0] * along[0] + force[1] * along[1] + force[2] * along[2]
+        return bool(value > self.threshold)
+
+    def words(self) -> str:
+        """The condition as the program writes it."""
+        if self.contact:
+            return "CONTACT"
+        if self.along is None:
+            return f"FORCE > {self.threshold:g} N"
+        return "FORCE ALONG (" + ", ".join(f"{v:.3g}" for v in self.along) + \
+            f") > {self.threshold:g} N"
 
 
 @dataclass(frozen=True)
@@ -183,7 +234,20 @@ class Comply(Step):
 
 @dataclass(frozen=True)
 class Stiff(Step):
-    """End compliance and hold the pose the arm is in (STIFF)."""
+    """End compliance and pressing, and hold the pose the arm is in (STIFF)."""
+
+
+@dataclass(frozen=True)
+class Press(Step):
+    """Regulate the force the tool applies along ``direction`` to ``force`` (PRESS).
+
+    Attributes:
+        force: [N], more than 0: the tool applies ``force * direction`` to what it touches.
+        direction: a unit vector (3,), base frame; the motion is servoed across it.
+    """
+
+    force: float
+    direction: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -213,9 +277,27 @@ class Shift(Step):
 
 @dataclass(frozen=True)
 class Forget(Step):
-    """Stop avoiding obstacle ``name`` (FORGET)."""
+    """Stop avoiding obstacle ``name``, or remove surface ``name`` (FORGET)."""
 
     name: str
+    surface: bool = False
+
+
+@dataclass(frozen=True)
+class Surface(Step):
+    """Add surface ``name``, a solid the tool point touches (SURFACE ...).
+
+    Attributes:
+        shape: its geometry, a row of :func:`cosmos.control.shapes.obstacle_row` (a plane,
+            a box or a sphere), or a :class:`Deferred` one.
+        stiffness: the contact's spring [N/m].
+        friction: its Coulomb friction coefficient.
+    """
+
+    name: str
+    shape: Value
+    stiffness: float
+    friction: float
 
 
 @dataclass(frozen=True)
