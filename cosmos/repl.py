@@ -55,7 +55,7 @@ FILE = "<repl>"
 MAX_LOAD = 16 << 20  # [bytes] the largest program file :load reads (not /dev/zero to its end)
 META = {
     ":help": "this help",
-    ":where": "the tool's pose, the joint angles, what the arm is doing",
+    ":where": "the tool's pose, the joint angles, the sensed force, what the arm is doing",
     ":reset": "start over: the arm at home and at rest, nothing defined",
     ":load FILE": "run a program file here (its definitions are kept)",
     ":quit": "leave (Ctrl-D does too)",
@@ -488,6 +488,9 @@ class Session:
             complying = self.interpreter.constraint is not None
             obstacles = list(self.loop.controller.obstacles.names)
             clearance = self.loop.controller.clearance
+            sensed = self.interpreter.force()
+            touching = self.interpreter.touching()
+            pressing = self.interpreter.pressing
         lines = [
             f"tool      {format_value(position)} m, RPY "
             f"{format_value(rpy_degrees(orientation))} deg",
@@ -495,6 +498,13 @@ class Session:
             f"moving    {speed * 1e3:.1f} mm/s at t = {t:.3f} s"
             + ("; complying" if complying else ""),
         ]
+        force = f"force     {format_value(sensed)} N ({float(np.linalg.norm(sensed)):.2f} N)"
+        if touching:
+            force += f", touching {', '.join(touching)}"
+        if pressing is not None:
+            force += (f"; pressing {pressing.force:g} N along "
+                      f"{format_value(pressing.direction)}")
+        lines.append(force)
         if obstacles:
             lines.append(f"avoiding  {', '.join(obstacles)} (least clearance "
                          f"{clearance * 1e3:.1f} mm)")

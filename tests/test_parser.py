@@ -27,7 +27,9 @@ PROGRAMS = sorted((ROOT / "programs").glob("*.cos"))
 
 
 def show(node: object) -> str:
-    """A node without its positions, compactly: ``MoveTo(target=p1, ..., via=())``."""
+    """A node without its positions, compactly: ``MoveTo(target=p1, ..., via=())``.
+
+    A plain move's ``until=None`` is left out."""
     match node:
         case tuple():
             trailing = "," if len(node) == 1 else ""
@@ -40,6 +42,8 @@ def show(node: object) -> str:
             return name
         case S.Here():
             return "HERE"
+        case S.Force():
+            return "FORCE"
         case S.BinOp(op, left, right):
             return f"({show(left)} {op} {show(right)})"
         case S.Neg(operand):
@@ -54,7 +58,8 @@ def show(node: object) -> str:
             return repr(node)
         case None:
             return "None"
-    fields = [f for f in dataclasses.fields(node) if f.name not in ("pos", "end_pos")]
+    fields = [f for f in dataclasses.fields(node) if f.name not in ("pos", "end_pos")
+              and not (f.name == "until" and getattr(node, f.name) is None)]  # (a plain move)
     inner = ", ".join(f"{f.name}={show(getattr(node, f.name))}" for f in fields)
     return f"{type(node).__name__}({inner})"
 
@@ -166,6 +171,14 @@ FORMS = [
         "MOVE JOINTS (0, 45, -180, 0, 45, 0) DEG IN 3 S",
         "MoveJoints(joints=(0, 45, -180, 0, 45, 0) DEG, duration=3 S)",
     ),
+    ("MOVE BY (0, 0, -0.1) SPEED 0.02 UNTIL CONTACT",
+     "MoveBy(offset=(0, 0, -0.1), duration=None, speed=0.02, "
+     "until=Until(threshold=None, along=None))"),
+    ("MOVE TO p UNTIL FORCE > 5 N IN 2 S",
+     "MoveTo(target=p, orient=None, duration=2 S, speed=None, via=(), "
+     "until=Until(threshold=5 N, along=None))"),
+    ("MOVE BY d UNTIL FORCE ALONG (0, 0, 1) > f",
+     "MoveBy(offset=d, duration=None, speed=None, until=Until(threshold=f, along=(0, 0, 1)))"),
     ("HOME", "Home()"),
     ("WAIT 1.5 S", "Wait(duration=1.5 S)"),
     ("WAIT 300 MS", "Wait(duration=300 MS)"),
@@ -266,6 +279,21 @@ FORMS = [
     ),
     ("SHIFT ball BY (0, 0.1, 0)", "Shift(name='ball', to=None, by=(0, 0.1, 0), duration=None)"),
     ("FORGET ball", "Forget(name='ball')"),
+    # contact
+    ("SURFACE t PLANE THROUGH (0, 0, 0.3) NORMAL (0, 0, 1) STIFFNESS 50 N/MM FRICTION 0.3",
+     "SurfacePlane(name='t', through=(0, 0, 0.3), normal=(0, 0, 1), stiffness=50 N/MM, "
+     "friction=0.3)"),
+    ("SURFACE t PLANE THROUGH p NORMAL n FRICTION 0 STIFFNESS 5000 N/M",
+     "SurfacePlane(name='t', through=p, normal=n, stiffness=5000 N/M, friction=0)"),
+    ("SURFACE b BOX CENTER c SIZE (1, 2, 3) CM RPY (0, 0, 30) STIFFNESS k",
+     "SurfaceBox(name='b', center=c, size=(1, 2, 3) CM, orientation=RPY (0, 0, 30), "
+     "stiffness=k, friction=None)"),
+    ("SURFACE b BOX CENTER c SIZE s",
+     "SurfaceBox(name='b', center=c, size=s, orientation=None, stiffness=None, friction=None)"),
+    ("SURFACE s SPHERE CENTER c RADIUS 5 CM",
+     "SurfaceSphere(name='s', center=c, radius=5 CM, stiffness=None, friction=None)"),
+    ("PRESS 15 N ALONG (0, 0, -1)", "Press(force=15 N, along=(0, 0, -1))"),
+    ("PRINT FORCE", "Print(items=(FORCE,))"),
     # control and output
     ("wiggle", "Call(name='wiggle')"),
     ('PRINT "at", HERE', "Print(items=('at', HERE))"),
@@ -588,12 +616,12 @@ ERRORS = [
     ("MOVE TOO p1", 1, 6, "expected TO, BY or JOINTS after MOVE, found 'TOO' (did you mean TO?)"),
     ("MOVE TOp1", 1, 6, "expected TO, BY or JOINTS after MOVE, found 'TOp1' (did you mean TO?)"),
     ("MOVE TO p1 SPED 0.2", 1, 12,
-     "expected ORIENT, VIA, IN, SPEED or end of line after 'p1', found 'SPED'"
+     "expected ORIENT, VIA, IN, SPEED, UNTIL or end of line after 'p1', found 'SPED'"
      " (did you mean SPEED?)"),
     ("MOVE TO p1 ORIENT SIDEWAYS", 1, 19,
      "expected RPY, QUAT or FREE after ORIENT, found 'SIDEWAYS'"),
     ("MOVE BY (0, 0, 1) ORIENT FREE", 1, 19,
-     "expected IN, SPEED or end of line after ')', found 'ORIENT'"),
+     "expected IN, SPEED, UNTIL or end of line after ')', found 'ORIENT'"),
     ("MOVE JOINTS (0, 45, -180, 0, 45, 0) DEG SPEED 1", 1, 41,
      "expected IN or end of line after 'DEG', found 'SPEED'"),
     ("HOME 5", 1, 6, "expected end of line after HOME, found '5'"),

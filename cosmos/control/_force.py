@@ -52,7 +52,7 @@ from __future__ import annotations
 
 import math
 
-import numba
+from cosmos._compiled import numba
 
 #: Layout of a press row.
 ON = 0  # 1 while pressing

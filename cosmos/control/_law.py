@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from cosmos._compiled import numba
-from cosmos.control import _avoid, geometry
+from cosmos.control import _avoid, _force, geometry
 from cosmos.control._kinematics import point_acceleration, point_jacobian
 from cosmos.control._linalg import (
     capped_inverse_into,
@@ -172,8 +172,8 @@ def _orientation_error(qc, sp, out):
 
 @numba.njit(cache=True, nogil=True, inline="always")
 def operational_law(A, b_minus_g, J, h, position, R, q, dq, sp, gains, m, posture, posture_kp,
-                    null_kv, capped, Lam, Jbar, mu, p, state, tau, constraint, a_max, work, u0,
-                    g0, n):
+                    null_kv, capped, Lam, Jbar, mu, p, state, tau, constraint, press, period,
+                    a_max, work, u0, g0, n):
     r"""Joint torques of the decoupling law: Figure 1, eqs. (17), (16), and section 13.
 
     Args:
@@ -204,6 +204,11 @@ def operational_law(A, b_minus_g, J, h, position, R, q, dq, sp, gains, m, postur
             the tool, and the selection acts on :math:`F_m`: its normal directions are servoed
             (with the curvature's acceleration as feed-forward), its tangent ones only damped,
             at the row's damping [1/s] (:data:`cosmos.control.shapes.DAMPING`).
+        press: a PRESS row (:mod:`cosmos.control._force`); ON 0 for none. With one, the
+            motion is servoed across its direction only and the force along it
+            (:func:`cosmos.control._force.select`): :math:`F = \Lambda \Omega F_m + d F^*_f
+            + \mu - p`.
+        period: the servo period [s] (the press's integral).
         a_max: the largest :math:`K_p e` of the position [m/s^2] (0 for no bound): with
             obstacles about, the goal's attraction is bounded, so that the repulsion wins near
             them; the feed-forward and the damping are kept.
@@ -274,12 +279,18 @@ def operational_law(A, b_minus_g, J, h, position, R, q, dq, sp, gains, m, postur
                 free = (1.0 if i == k else 0.0) - projector[i, k]
                 s += projector[i, k] * stiff[k] - free_kv * free * xdot[k]
             F_m[i] = s
-    # eq. (17): F = Lambda F_m + mu - p
+    pushing = 0.0
+    if press[0] != 0.0:  # PRESS: Omega on the motion, the force along d
+        pushing = _force.select(press, Lam, e, de, F_m, xdot, period)
+    # eq. (17): F = Lambda F_m + mu - p (+ d F*_f, pressing)
     for i in range(m):
         s = mu[i] - p[i]
         for k in range(m):
             s += Lam[i, k] * F_m[k]
         F[i] = s
+    if pushing != 0.0:
+        for i in range(3):
+            F[i] += pushing * press[1 + i]
     # eq. (16): Gamma = J^T F
     for k in range(n):
         s = 0.0
@@ -534,7 +545,7 @@ _STATE = 33  # the length of the law's state row, the sheet's longest vector
 @numba.njit(cache=True, nogil=True)
 def _shape(n):
     """The shape (rows, width) of a :class:`Workspace`'s sheet for ``n`` joints."""
-    return 66 + 3 * n, max(_STATE, 12, geometry.CONSTRAINT_ROW, n)
+    return 67 + 3 * n, max(_STATE, 12, geometry.CONSTRAINT_ROW, _force.ROW, n)
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -544,7 +555,7 @@ def _views(sheet, n):
     In order: Lambda (6, 6), Jbar (n, 6), mu (6,), p (6,), state (33,), tau (n,), posture (n,),
     posture_kp (n,), gains (6, 12), scale (6,), params (8,), constraint, limits (2, n),
     J (6, n), h (6,), drives (2, n), and the scratch: the law's (6, 6), the EEDPs' and the
-    limits' (2 n + 24, max(n, 6)), and four vectors (n,).
+    limits' (2 n + 24, max(n, 6)), and four vectors (n,); then the press row.
     """
     Lam = sheet[0:6, 0:6]
     Jbar = sheet[6:6 + n, 0:6]
@@ -560,7 +571,7 @@ def _views(sheet, n):
             sheet[at + 6, 0:6], sheet[at + 7, 0:_PARAMS],
             sheet[at + 8, 0:geometry.CONSTRAINT_ROW], limits, J, sheet[at + 9, 0:6], drives,
             law_work, work, sheet[at + 10, 0:n], sheet[at + 11, 0:n], sheet[at + 12, 0:n],
-            sheet[at + 13, 0:n])
+            sheet[at + 13, 0:n], sheet[at + 14, 0:_force.ROW])
 
 
 class Workspace:
@@ -585,6 +596,7 @@ class Workspace:
             compliance constraint, and for how long, the tool may be where the arm may not
             bring it back before the tick says STRAYED; ``off_for`` [s] how long it has been.
         constraint: the compliance constraint row (zeros: none).
+        press: the PRESS row (:mod:`cosmos.control._force`; zeros: none).
         limits: the joint limits (2, n) [rad], lower then upper.
         J, h: the tool point's basic Jacobian (6, n) and :math:`\dot J \dot q` (6,).
         drives: the joints' rate limits [rad/s] and torque limits [N m] (2, n).
@@ -596,7 +608,7 @@ class Workspace:
         (self.Lambda, self.Jbar, self.mu, self.p, self.state, self.tau, self.posture,
          self.posture_kp, self.gains, self.scale, self.params, self.constraint, self.limits,
          self.J, self.h, self.drives, _, self.work, self.joint_work, _, _,
-         _) = _views(self.buffer, n)
+         _, self.press) = _views(self.buffer, n)
         self.scale[:] = 1.0
         self.drives[:] = np.inf
         self.params[PERIOD] = 1e-3
@@ -628,7 +640,7 @@ def _packed(joint_jacobians, joint_jacobians_dot, support, A, b_minus_g, g_hold,
     NOT_POSITIVE.
     """
     (Lam, Jbar, mu, p, state, tau, posture, posture_kp, gains, scale, params, constraint,
-     limits, J, h, drives, law_work, work, u0, g0, qdd, part) = _views(buffer, n)
+     limits, J, h, drives, law_work, work, u0, g0, qdd, part, press) = _views(buffer, n)
     point_jacobian(joint_jacobians, position, support, J)
     point_acceleration(joint_jacobians, joint_jacobians_dot, dq, position, support, h)
     status = REGULAR
@@ -642,7 +654,7 @@ def _packed(joint_jacobians, joint_jacobians_dot, support, A, b_minus_g, g_hold,
         return NOT_POSITIVE
     operational_law(A, b_minus_g, J, h, position, R, q, dq, sp, gains, m, posture, posture_kp,
                     params[NULL_KV], status == CAPPED, Lam, Jbar, mu, p, state, tau,
-                    constraint, params[A_MAX], law_work, u0, g0, n)
+                    constraint, press, params[PERIOD], params[A_MAX], law_work, u0, g0, n)
     _avoid.joint_limits(q, limits, A, params[LIMIT_ETA], params[LIMIT_RANGE], tau, n)
     if params[A_MAX] == 0.0 and limit_command(
             A, b_minus_g, J, Lam, state[12:18], scale, m, dq, drives[0], drives[1],
@@ -670,7 +682,7 @@ def limit_packed(A, b_minus_g, dq, m, buffer):
     """
     n = dq.size
     (Lam, _, _, _, state, tau, _, _, _, scale, params, _, _, J, _, drives, _, work, _, _, qdd,
-     part) = _views(buffer, n)
+     part, _) = _views(buffer, n)
     LA, _, S, _, a, V = _scratch(work, n, m)
     return limit_command(A, b_minus_g, J, Lam, state[12:18], scale, m, dq, drives[0],
                          drives[1], params[PERIOD], tau, LA, qdd, part, S, a, V, n)

@@ -57,7 +57,7 @@ import pinocchio as pin
 
 from cosmos import _checks
 from cosmos._compiled import specialised
-from cosmos.control import _avoid, _law, approximation
+from cosmos.control import _avoid, _force, _law, approximation
 from cosmos.control import geometry as G
 from cosmos.control.eedp import ExactEEDP
 from cosmos.control.obstacles import ObstacleField
@@ -189,6 +189,8 @@ class OperationalSpaceController:
         self.target = self._ws.state[30:33]
         self.set_gains(gains if gains is not None else Gains())
         self.obstacles = ObstacleField()
+        self._press = self._ws.press  # the PRESS in effect (ON 0: none)
+        self.approach_speed = _force.APPROACH_SPEED  # [m/s] of a PRESS before the touch
         self.clearance = float("nan")
         self._capsule_setup()
         self.source: Any = None  # an EEDP approximation, or None for the exact EEDPs
@@ -308,6 +310,39 @@ class OperationalSpaceController:
     def posture(self) -> np.ndarray:
         """The posture (n,) [rad] held in the null space of a redundant task."""
         return self._ws.posture
+
+    def set_press(self, direction: npt.ArrayLike | None, force: float = 0.0,
+                  stiffness: float = 50_000.0, *, touched: bool = False) -> None:
+        r"""Regulate the force the tool applies along ``direction`` to ``force`` [N] (PRESS).
+
+        The motion is servoed across ``direction`` only (:mod:`cosmos.control._force` derives
+        the law). ``stiffness`` [N/m] is the surface's, which sets the force loop's damping;
+        until the tool touches (or if ``touched``), it approaches along ``direction`` at
+        :attr:`approach_speed`. None stops pressing.
+        """
+        press = self._press
+        if direction is None:
+            press[:] = 0.0
+            return
+        d = _checks.direction("direction", direction)
+        press[_force.ON] = 1.0
+        press[_force.DIRECTION] = d
+        press[_force.FORCE] = _checks.positive("force", force)
+        press[_force.STIFFNESS] = _checks.positive("stiffness", stiffness)
+        press[_force.APPROACH] = self.approach_speed
+        press[_force.TOUCHED] = 1.0 if touched else 0.0
+        if not touched:
+            press[_force.INTEGRAL] = 0.0
+
+    @property
+    def pressing(self) -> bool:
+        """True while a PRESS is in effect."""
+        return bool(self._press[_force.ON])
+
+    @property
+    def press(self) -> np.ndarray:
+        """The press row in effect (:mod:`cosmos.control._force`; ON 0: none)."""
+        return self._press
 
     def set_tool(self, offset_flange: npt.ArrayLike) -> None:
         """Control the point ``offset_flange`` (3,) [m] of the flange frame from now on."""

@@ -410,7 +410,7 @@ class Interpreter:
             if not touched:
                 if applied > P.CONTACT_FORCE:
                     touched = True
-                    name = self.loop.arm.touching
+                    name = self._touching()
                     self.controller.set_press(d, force, self.stiffness.get(
                         name, P.DEFAULT_STIFFNESS), touched=True)
                 elif float(d @ (eedp.position - start)) > P.PRESS_REACH:
@@ -482,8 +482,22 @@ class Interpreter:
         if add is None:
             raise ExecutionError("this arm does not simulate surfaces (SURFACE needs the "
                                  "simulator)", step.location)
-        add(step.name, row, step.stiffness, step.friction)
+        kind = {shapes.PLANE: "plane", shapes.BOX: "box", shapes.SPHERE: "sphere"}[
+            int(row[shapes.KIND])]
+        add(step.name, kind, row[shapes.ORIGIN], normal=row[shapes.AXIS],
+            size=2.0 * row[shapes.HALF], rotation=row[shapes.ROTATION].reshape(3, 3),
+            radius=row[shapes.RADIUS], stiffness=step.stiffness, friction=step.friction)
         self.stiffness[step.name] = step.stiffness
+
+    def touching(self) -> list[str]:
+        """The surfaces touching the tool, the one pressing hardest first (none: no simulator)."""
+        touching = getattr(self.loop.arm, "touching", None)
+        return [] if touching is None else list(touching())
+
+    def _touching(self) -> str | None:
+        """The surface pressing on the tool hardest, or None."""
+        touching = self.touching()
+        return touching[0] if touching else None
 
     def _joint_move(self, step: P.JointMove) -> None:
         q_start = self._joint_hold if self._joint_hold is not None else self.loop.arm.q.copy()
@@ -607,7 +621,7 @@ class Interpreter:
         size = math.hypot(contact[0], contact[1], contact[2])
         if size <= COLLISION_FORCE:
             return
-        name = self.loop.arm.touching or "?"
+        name = self._touching() or "?"
         self._collisions = False
         position, orientation = self.here()
         # Held on the surface, not in it: out of it by the depth the force stands for.
