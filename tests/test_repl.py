@@ -178,9 +178,12 @@ def test_completion_follows_the_grammar_and_the_names(session):
     assert session.execute("POINT pick = (0.55, 0.1, 0.5)")
     assert session.execute("POINT place = (0.45, 0.2, 0.4)")
     assert completions(session, "MOVE TO p") == ["pick", "place"]
-    assert completions(session, "MOVE TO pick ") == ["IN", "ORIENT", "SPEED", "VIA"]
+    assert completions(session, "MOVE TO pick ") == ["IN", "ORIENT", "SPEED", "UNTIL", "VIA"]
     assert "MM" in completions(session, "MOVE BY (0, 0, 5) M")
     assert completions(session, ":wh") == [":where"]
+    assert completions(session, "MOVE BY (0, 0, -0.1) UNTIL ") == ["CONTACT", "FORCE"]
+    assert completions(session, "SURF") == ["SURFACE"]
+    assert completions(session, "PRE") == ["PRESS"]
 
 
 # -- the command in a pseudo-terminal -----------------------------------------------------

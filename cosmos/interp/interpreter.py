@@ -292,6 +292,7 @@ class Interpreter:
             self.hold = goal
             self._settle_cartesian(goal, mode, step, duration)
         except _GuardMet:
+            self._guard = None
             self._stop_guarded(mode, step)
             return
         finally:
