@@ -69,8 +69,11 @@ ROW = 14
 
 #: The damping ratio of the force loop.
 ZETA = 0.8
+#: The force loop's least natural frequency [rad/s]: on a surface too soft for it the force
+#: error is fed back with the gain that brings the loop up to it.
+OMEGA_MIN = 40.0
 #: The integral gain [1/s] of the force error.
-KI = 10.0
+KI = 5.0
 #: The approach's speed gain [1/s].
 KA = 30.0
 #: The approach speed [m/s]: a touch at it meets a 200 000 N/m surface with a transient of
@@ -112,11 +115,17 @@ def select(press, Lam, e, de, F_m, xdot, period):
     if press[TOUCHED] == 0.0:
         command = lam * KA * (press[APPROACH] - speed)
     else:
-        kv = min(2.0 * ZETA * math.sqrt(press[STIFFNESS] / lam), 0.5 / period)
+        omega = math.sqrt(press[STIFFNESS] / lam)
+        gain = 0.0  # k_f: on a soft surface, enough to bring the loop up to OMEGA_MIN
+        if omega < OMEGA_MIN:
+            gain = (OMEGA_MIN / omega) ** 2 - 1.0
+            omega = OMEGA_MIN
+        kv = min(2.0 * ZETA * omega, 0.5 / period)
         bound = 0.5 * force + 5.0
-        integral = press[INTEGRAL] + KI * (force - applied) * period
+        error = force - applied
+        integral = press[INTEGRAL] + KI * (1.0 + gain) * error * period
         integral = min(max(integral, -bound), bound)
         press[INTEGRAL] = integral
-        command = force + integral - lam * kv * speed
+        command = force + gain * error + integral - lam * kv * speed
     press[COMMAND] = command
     return command

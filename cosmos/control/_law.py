@@ -288,9 +288,13 @@ def operational_law(A, b_minus_g, J, h, position, R, q, dq, sp, gains, m, postur
         for k in range(m):
             s += Lam[i, k] * F_m[k]
         F[i] = s
-    if pushing != 0.0:
+    if press[0] != 0.0:
+        # d F*_f; and where the motion across d is servoed (not complying), the sensed force
+        # across d (the surface's friction) taken out of it: F += d F*_f - Omega F_s.
+        keep = 0.0 if complying else 1.0  # (complying, the free directions feel what acts)
+        s = press[8] * press[1] + press[9] * press[2] + press[10] * press[3]
         for i in range(3):
-            F[i] += pushing * press[1 + i]
+            F[i] += pushing * press[1 + i] - keep * (press[8 + i] - s * press[1 + i])
     # eq. (16): Gamma = J^T F
     for k in range(n):
         s = 0.0

@@ -374,6 +374,9 @@ class OperationalSpaceController:
         """
         if force_sensed is not None:
             self.force_sensed = force_sensed
+        press = self._press
+        if press[0]:  # (the force loop reads the sensor in the tick)
+            press[8], press[9], press[10] = self.force_sensed
         avoiding = bool(self.obstacles.names)
         if avoiding is not self._attracting:  # the goal's pull bounded while obstacles are about
             self._ws.params[_law.A_MAX] = self._attraction if avoiding else 0.0
