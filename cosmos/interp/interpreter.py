@@ -48,6 +48,8 @@ from cosmos.servo import ProtectiveStop, ServoLoop
 
 #: A plain move that meets a surface with more than this force [N] has collided with it.
 COLLISION_FORCE = 50.0
+#: How long [s] a collision's hold may take to bring the arm to rest, before the error.
+COLLISION_SETTLE = 1.0
 #: How long [s] the force must stay within 5 % of PRESS's for the statement to complete.
 PRESS_SETTLED = 0.05
 
@@ -631,6 +633,11 @@ class Interpreter:
                            else self.hold.orientation)
         self.mode, self._joint_hold = TaskMode.POSE, None
         self._hold_setpoint()
+        velocity = self.controller.tool_velocity
+        for _ in range(self._ticks(COLLISION_SETTLE)):  # the servo brings it to rest there
+            self._tick()
+            if math.hypot(velocity[0], velocity[1], velocity[2]) <= self.tol.speed:
+                break
         raise ExecutionError(
             f"collision: the tool met surface '{name}' with {size:.1f} N (more than the "
             f"{COLLISION_FORCE:g} N of a plain move; a guarded move, MOVE ... UNTIL CONTACT, "
