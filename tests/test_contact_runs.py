@@ -215,3 +215,18 @@ def test_a_link_driven_into_the_table_is_named(tmp_path):
     assert int(match["line"]) == 2
     assert "inside surface 'table' (a collision)" in match["message"]
     assert re.search(r"the (upper arm|forearm|elbow|hand)", match["message"])
+
+
+def test_a_recording_shows_the_surfaces_of_a_real_run(tmp_path):
+    (tmp_path / "p.cos").write_text(DOWN.format(k=50000) + "PRESS 10 N ALONG (0, 0, -1)\n")
+    out = tmp_path / "p.html"
+    status = main(["run", str(tmp_path / "p.cos"), "--record", str(out)], stdout=io.StringIO(),
+                  stderr=io.StringIO())
+    assert status == 0
+    from test_view import commands_of  # (the recording's decoded Meshcat commands)
+
+    objects = {c["path"]: c["object"] for c in commands_of(out) if c["type"] == "set_object"}
+    table = objects["/meshcat/surfaces/table/body"]
+    assert table["materials"][0]["opacity"] == 1.0  # drawn solid
+    assert table["geometries"][0]["type"] == "BoxGeometry"  # the plane's slab
+    assert any(path.startswith("/meshcat/contact") for path in objects)  # the force's arrow
