@@ -26,6 +26,10 @@ PROGRAMS = sorted((ROOT / "programs").glob("*.cos"))
 # ---------------------------------------------------------------- helpers
 
 
+#: The units a message lists.
+KNOWN = "(M, MM, CM, DEG, RAD, S, MS, N, M/S, MM/S, N/M, N/MM)"
+
+
 def show(node: object) -> str:
     """A node without its positions, compactly: ``MoveTo(target=p1, ..., via=())``.
 
@@ -650,9 +654,9 @@ ERRORS = [
     ('PRINT "abc', 1, 7, "unterminated string: it needs a closing '\"' on the same line"),
     ('PRINT "a\\q"', 1, 9, "unknown escape '\\q' in a string (known: \\\" \\\\ \\n \\t)"),
     ("MOVE TO (1, 2, 3) KG", 1, 19,
-     "unit 'KG' is not a unit COSMOS knows (M, MM, CM, DEG, RAD, S, MS, N, M/S, MM/S, N/M, N/MM)"),
+     f"unit 'KG' is not a unit COSMOS knows {KNOWN}"),
     ("WAIT 2 SECONDS", 1, 8,
-     "unit 'SECONDS' is not a unit COSMOS knows (M, MM, CM, DEG, RAD, S, MS, N, M/S, MM/S, N/M, N/MM)"),
+     f"unit 'SECONDS' is not a unit COSMOS knows {KNOWN}"),
     ("MOVE TO p1 MM", 1, 12, "unit 'MM' must follow a number or a vector"),
     ("LET a = (1 + 2) MM", 1, 17, "unit 'MM' must follow a number or a vector"),
     ("TOOL (0, 0, 0.1) MM MM", 1, 21, "unit 'MM' must follow a number or a vector"),
@@ -662,7 +666,7 @@ ERRORS = [
     ("MOVE TO p1 IN 2 S SPEED 0.2", 1, 19, "a move takes IN or SPEED, not both"),
     ("LET a = 1e999", 1, 9, "number '1e999' is too large"),
     ("REPEAT 3x", 1, 9,
-     "unit 'x' is not a unit COSMOS knows (M, MM, CM, DEG, RAD, S, MS, N, M/S, MM/S, N/M, N/MM)"),
+     f"unit 'x' is not a unit COSMOS knows {KNOWN}"),
     ("REPEAT 2\n  MOVE BY (0, 0, 0.1\nEND", 2, 21, "missing ')' after '0.1'"),
 ]  # fmt: skip
 
@@ -719,7 +723,7 @@ def test_parse_all_reports_every_error_in_one_pass() -> None:
         (4, 23, "missing ')' after '0.1'"),
         (7, 1, "unbalanced END: no REPEAT or DEFINE is open"),
         (8, 11, "unexpected character '@'"),
-        (9, 9, "unit 'x' is not a unit COSMOS knows (M, MM, CM, DEG, RAD, S, MS, N, M/S, MM/S, N/M, N/MM)"),
+        (9, 9, f"unit 'x' is not a unit COSMOS knows {KNOWN}"),
         (12, 1, "DEFINE at line 12 has no END"),
     ]
     assert all(e.location.file == "many.cos" for e in errors)

@@ -45,7 +45,6 @@ from cosmos.plan.trajectory import (
 from cosmos.robot.workspace import Workspace
 from cosmos.servo import ProtectiveStop, ServoLoop
 
-
 #: A plain move that meets a surface with more than this force [N] has collided with it.
 COLLISION_FORCE = 50.0
 #: How long [s] a collision's hold may take to bring the arm to rest, before the error.
@@ -306,8 +305,10 @@ class Interpreter:
             step.location)
 
     def _stop_guarded(self, mode: TaskMode, step: P.Move) -> None:
-        """The guarded move's condition held: hold the tool where it was then, and let the
-        arm come to rest there (its servo decelerates it, within the torque limits)."""
+        """The guarded move's condition held: hold the tool where it was then.
+
+        The servo brings the arm to rest there, within the torque limits.
+        """
         position, orientation = self.here()
         if mode is TaskMode.POSE:
             orientation = ori.normalize_quat(self.loop.setpoint.orientation.copy())
@@ -413,7 +414,7 @@ class Interpreter:
             if not touched:
                 if applied > P.CONTACT_FORCE:
                     touched = True
-                    name = self._touching()
+                    name = self._touching() or ""
                     self.controller.set_press(d, force, self.stiffness.get(
                         name, P.DEFAULT_STIFFNESS), touched=True)
                 elif float(d @ (eedp.position - start)) > P.PRESS_REACH:
@@ -470,7 +471,7 @@ class Interpreter:
 
     def _forget(self, step: P.Forget) -> None:
         if step.surface:
-            self.loop.arm.remove_surface(step.name)
+            self.loop.arm.remove_surface(step.name)  # type: ignore[attr-defined]  # (a simulator's)
             self.stiffness.pop(step.name, None)
             return
         self.controller.obstacles.remove(step.name)

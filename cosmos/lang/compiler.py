@@ -1452,8 +1452,10 @@ class Compiler:
         return -geometry.signed_distance(row, point)[0]
 
     def _check_surfaces(self, point: np.ndarray, st: S.Stmt) -> None:
-        """A plain move's target inside a surface (known statically) is an error: the move
-        would press into it (a guarded move, UNTIL, stops where it meets it)."""
+        """A plain move's target inside a surface (known statically) is an error.
+
+        The move would press into it; a guarded move (UNTIL) stops where it meets it.
+        """
         for name, row in self.surfaces.items():
             if row is None:
                 continue

@@ -139,8 +139,10 @@ class Move(Step):
 
 @dataclass(frozen=True)
 class Until:
-    """A guarded move's condition on the sensed force: it holds when the force's size, or its
-    component along ``along`` (a unit vector), is over ``threshold`` [N].
+    """A guarded move's condition on the sensed force.
+
+    It holds when the force's size, or its component along ``along`` (a unit vector), is over
+    ``threshold`` [N].
 
     Attributes:
         threshold: [N].
