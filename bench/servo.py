@@ -11,8 +11,9 @@ Prints, for the PUMA 560 at a non-singular configuration:
   (d) the tick with three obstacles active near the arm (every link checked against each)
       against the tick without, measured in the same run, in five interleaved pairs,
   (e) the closed-loop tick (controller and simulator, ServoLoop.tick) with one surface the
-      tool presses on (at rest, pressing), and with one surface 5 cm away (not touching),
-      against the same loop without a surface, in five interleaved triples.
+      tool is held into (a set-point under it), with PRESS 15 N on it (force control), and
+      with one surface 5 cm away (not touching), against the same loop without a surface, in
+      five interleaved rounds.
 
 Medians over repeated batches; the ratio is the figure to compare across machines, since both
 sides are measured in the same run on the same (shared, noisy) machine.
@@ -70,12 +71,12 @@ def closed_loop_rtf(dt: float, seconds: float, trace_dir: Path | None) -> float:
     return ticks * 1e-3 / wall
 
 
-def contact_loop(gap: float | None) -> ServoLoop:
+def contact_loop(gap: float | None, press: bool = False) -> ServoLoop:
     """A loop holding the tool (10 cm out, pointing down) with a table ``gap`` [m] below it.
 
     A negative ``gap`` puts the table above the tool point, the set-point ``2 |gap|`` under
     the table: the tool presses on it (settled for a second before it is timed). None: no
-    table.
+    table. ``press``: the controller presses with 15 N down (PRESS) instead.
     """
     robot = puma560()
     controller, arm = OperationalSpaceController(robot), Simulator(robot)
@@ -90,6 +91,8 @@ def contact_loop(gap: float | None) -> ServoLoop:
         arm.add_surface("table", "plane", (0.0, 0.0, z_table))
         if gap < 0.0:
             loop.setpoint.cartesian[2] = z_table + 2.0 * gap
+        if press:
+            controller.set_press((0.0, 0.0, -1.0), 15.0, 50_000.0, touched=True)
     for _ in range(1000):
         loop.tick()
     if gap is not None and gap < 0.0:
@@ -160,10 +163,12 @@ def main(argv: list[str] | None = None) -> int:
           f"{statistics.median(pair_ratios):5.2f} x the tick without ({plain:.2f} us; median of "
           f"5 pairs' ratios, {min(pair_ratios):.2f}-{max(pair_ratios):.2f}); {near} of the "
           f"{avoiding.clearances.shape[0] * 3} link-obstacle pairs within the margin")
-    loops = {name: contact_loop(gap) for name, gap in
-             (("plain", None), ("contact", -0.002), ("apart", 0.05))}
+    loops = {name: contact_loop(gap, press) for name, gap, press in
+             (("plain", None, False), ("contact", -0.002, False), ("apart", 0.05, False),
+              ("press", -0.002, True))}
+    assert abs(loops["press"].arm.contact_force[2] - 15.0) < 0.5, "PRESS did not settle"
     times: dict[str, list[float]] = {name: [] for name in loops}
-    contact_ratios: dict[str, list[float]] = {"contact": [], "apart": []}
+    contact_ratios: dict[str, list[float]] = {"contact": [], "apart": [], "press": []}
     for _ in range(5):
         for name, each in loops.items():
             times[name].append(median_us(each.tick, repeats=repeats, batch=batch))
@@ -172,7 +177,8 @@ def main(argv: list[str] | None = None) -> int:
     plain_loop = statistics.median(times["plain"])
     print(f"  (e) closed-loop tick (ServoLoop.tick: controller and simulator), "
           f"{plain_loop:.2f} us without a surface:")
-    for name, words in (("contact", "one surface, in contact (pressing)"),
+    for name, words in (("contact", "one surface, in contact (held in) "),
+                        ("press", "one surface, PRESS 15 N on it    "),
                         ("apart", "one surface, not touching (5 cm)  ")):
         ratios_e = contact_ratios[name]
         print(f"      {words} {statistics.median(times[name]):8.2f} us   ratio  "
