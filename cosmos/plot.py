@@ -28,7 +28,13 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
 from cosmos.errors import CosmosError
-from cosmos.observers.trace import CONTACT_COLUMNS, LARGEST, read_header, read_trace
+from cosmos.observers.trace import (
+    CONTACT_COLUMNS,
+    LARGEST,
+    PRESS_COLUMNS,
+    read_header,
+    read_trace,
+)
 from cosmos.robot import puma560_spec
 
 __all__ = ["default_output", "envelope", "plot_trace"]
@@ -67,7 +73,9 @@ def plot_trace(trace: str | Path, output: str | Path) -> Path:
     (d) the least clearance between the arm and an obstacle [mm], with the contact line at 0
         and its minimum marked, or "no obstacles" when the trace has none;
     (e) the force of a PUSH on the tool ``fx, fy, fz`` [N] (solid) and, when the trace has
-        them, the contact forces ``cfx, cfy, cfz`` (dashed), or "no PUSH" when there is none.
+        them, the contact forces ``cfx, cfy, cfz`` (dashed) and the contact force a PRESS
+        commands, ``pfx, pfy, pfz`` (dotted, when a PRESS ran), or "no PUSH" when there is
+        none.
 
     Thin vertical lines mark the ticks where the program line changes; the top axis labels
     them with the line number (up to 40 changes, and not so close that the labels overlap;
@@ -169,7 +177,7 @@ def _load(trace: Path) -> dict[str, np.ndarray]:
         raise CosmosError(f"'{trace}' is not a trace of the PUMA 560: it does not have {n} joints")
     wanted = ["t", "line", "x", "y", "z", "xd", "yd", "zd", *(f"tau{i + 1}" for i in range(n)),
               "clearance", *PUSH_COLUMNS]
-    wanted += [name for name in CONTACT_COLUMNS if name in names]
+    wanted += [name for name in (*CONTACT_COLUMNS, *PRESS_COLUMNS) if name in names]
     data = read_trace(trace, wanted)
     if len(data["t"]) == 0:
         raise CosmosError(f"'{trace}' is an empty trace: it has a header and no rows")
@@ -305,11 +313,20 @@ def _plot_clearance(axes: Axes, t: np.ndarray, clearance: np.ndarray) -> None:
 
 
 def _plot_forces(axes: Axes, t: np.ndarray, data: dict[str, np.ndarray]) -> None:
-    """Panel (e): the PUSH force (solid) and the contact force (dashed) on the tool [N]."""
+    """Panel (e): the forces on the tool [N].
+
+    The PUSH force (solid), the contact force sensed (dashed) and, while a PRESS holds it,
+    commanded (dotted).
+    """
     contact = all(name in data for name in CONTACT_COLUMNS)
+    pressed = all(name in data for name in PRESS_COLUMNS) and any(
+        np.any(data[name] != 0.0) for name in PRESS_COLUMNS)
     title = "(e) forces on the tool: PUSH" + (" (solid), contact (dashed)" if contact else "")
+    if pressed:
+        title += ", PRESS's (dotted)"
     axes.set_ylabel("force [N]")
-    groups = [(PUSH_COLUMNS, "-")] + ([(CONTACT_COLUMNS, "--")] if contact else [])
+    groups = [(PUSH_COLUMNS, "-")] + ([(CONTACT_COLUMNS, "--")] if contact else []) + (
+        [(PRESS_COLUMNS, ":")] if pressed else [])
     names = [name for columns, _ in groups for name in columns]
     if not any(np.any(data[name] != 0.0) for name in names):  # (NaN != 0: drawn, counted)
         _title(axes, title, 0)
@@ -323,7 +340,7 @@ def _plot_forces(axes: Axes, t: np.ndarray, data: dict[str, np.ndarray]) -> None
     _title(axes, title, bad)
     axes.axhline(0.0, color="0.5", linewidth=0.8)
     axes.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small",
-                ncols=2 if contact else 1)
+                ncols=3 if pressed else 2 if contact else 1)
 
 
 def _mark_lines(panels: tuple[Axes, ...], t: np.ndarray, line: np.ndarray) -> None:

@@ -230,3 +230,17 @@ def test_a_recording_shows_the_surfaces_of_a_real_run(tmp_path):
     assert table["materials"][0]["opacity"] == 1.0  # drawn solid
     assert table["geometries"][0]["type"] == "BoxGeometry"  # the plane's slab
     assert any(path.startswith("/meshcat/contact") for path in objects)  # the force's arrow
+
+
+def test_the_plot_draws_the_sensed_force_against_the_commanded(wipe):
+    from matplotlib.figure import Figure
+
+    from cosmos.plot import _plot_forces
+
+    axes = Figure().add_subplot()
+    _plot_forces(axes, wipe["t"], wipe)
+    styles = {line.get_label(): line.get_linestyle() for line in axes.get_lines()}
+    assert styles["cfz"] == "--" and styles["pfz"] == ":"  # sensed dashed, commanded dotted
+    commanded = next(line for line in axes.get_lines() if line.get_label() == "pfz")
+    assert set(np.unique(commanded.get_ydata())) <= {0.0, 15.0, 20.0}  # -f d: 15 N, then 20
+    assert "PRESS" in axes.get_title(loc="left")

@@ -291,7 +291,7 @@ def test_a_10_mb_one_line_csv_is_refused_at_once(tmp_path):
     trace = write(tmp_path, HEADER + "\n" + "0," * (5 << 20) + "0\n")
     refused(*plot(trace, "-o", str(tmp_path / "t.png")),
             "is not a COSMOS trace: line 2 is longer than 64 KiB, which no row of its header's "
-            "37 columns is")
+            "40 columns is")
     assert not (tmp_path / "t.png").exists()
 
 
@@ -304,10 +304,10 @@ def test_rows_of_the_wrong_width_are_refused_at_their_line(trace_text, tmp_path)
     lines = trace_text.splitlines()
     lines[5] = lines[5] + ",1.0"
     refused(*plot(write(tmp_path, "\n".join(lines))),
-            "is not a COSMOS trace: line 6 has 38 columns where the header has 37")
+            "is not a COSMOS trace: line 6 has 41 columns where the header has 40")
     lines = [HEADER] + ["1,2,3"] * 3
     refused(*plot(write(tmp_path, "\n".join(lines))),
-            "its rows do not have the 37 columns of its header (line 2 has 3)")
+            "its rows do not have the 40 columns of its header (line 2 has 3)")
 
 
 @pytest.mark.parametrize(("cell", "words"), [

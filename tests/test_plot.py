@@ -118,7 +118,7 @@ def with_contact(data: dict[str, np.ndarray], path: Path) -> Path:
 def test_a_trace_with_contact_forces_is_read_and_drawn_dashed(traces, tmp_path):
     trace = with_contact(read_trace(traces["plain"]), tmp_path / "contact.csv")
     data = read_trace(trace)
-    assert list(data)[-4:] == ["clearance", "cfx", "cfy", "cfz"]
+    assert list(data)[-7:] == ["clearance", "cfx", "cfy", "cfz", "pfx", "pfy", "pfz"]
     assert np.all(data["cfz"][data["t"] > 0.3] == 12.0)
     *_, force = check_image(plot_trace(trace, tmp_path / "contact.png"))
     assert pixels_of(force, GREEN) > 100  # cfz, dashed
@@ -161,10 +161,10 @@ def test_missing_trace_is_an_error_not_a_traceback(tmp_path):
     ("", "is not a COSMOS trace: its first line is empty"),
     (",".join(columns(6)) + "\n", "is an empty trace: it has a header and no rows"),
     (",".join(columns(6)) + "\n\n", "is an empty trace"),
-    (",".join(columns(6)) + "\n" + ",".join(["0"] * 37) + "\n1,2,3\n",
-     "is not a COSMOS trace: line 3 has 3 columns where the header has 37"),
+    (",".join(columns(6)) + "\n" + ",".join(["0"] * 40) + "\n1,2,3\n",
+     "is not a COSMOS trace: line 3 has 3 columns where the header has 40"),
     (",".join(columns(6)) + "\n1,2,3\n",
-     "is not a COSMOS trace: its rows do not have the 37 columns of its header"),
+     "is not a COSMOS trace: its rows do not have the 40 columns of its header"),
 ])
 def test_what_is_not_a_trace_exits_2_naming_the_file(tmp_path, content, words):
     bad = tmp_path / "bad.csv"
@@ -212,7 +212,7 @@ def long_trace(source: Path, path: Path, rows: int) -> Path:
     block = np.column_stack([data[n] for n in names])
     table = np.tile(block, (rows // len(block) + 1, 1))[:rows]
     table[:, 0] = np.arange(rows) * 1e-3
-    decimals = np.array([6, 0] + [6] * 16 + [5] * 6 + [4] * 6 + [3] * 3 + [6] + [3] * 3,
+    decimals = np.array([6, 0] + [6] * 16 + [5] * 6 + [4] * 6 + [3] * 3 + [6] + [3] * 6,
                         dtype=np.int64)
     text = np.zeros(table.size * 24, dtype=np.uint8)
     size = _format_rows(table, decimals, text)
@@ -223,11 +223,11 @@ def long_trace(source: Path, path: Path, rows: int) -> Path:
 
 
 def test_plotting_takes_at_most_three_times_the_columns_it_draws(traces, tmp_path):
-    """The reader keeps only the 21 columns drawn, the figure the curves' envelopes."""
+    """The reader keeps only the 24 columns drawn, the figure the curves' envelopes."""
     rows = 60_000
     trace = long_trace(traces["avoid"], tmp_path / "long.csv", rows)
     plot_trace(traces["avoid"], tmp_path / "warm.png")  # matplotlib's caches, fonts
-    drawn = 2 + 6 + 6 + 1 + 3  # t, line; the path; the torques; the clearance; the forces
+    drawn = 2 + 6 + 6 + 1 + 9  # t, line; the path; the torques; the clearance; the forces
     tracemalloc.start()
     try:
         plot_trace(trace, tmp_path / "long.png")

@@ -23,8 +23,9 @@ def test_columns_are_the_contract_s():
     names = columns(6)
     assert names[:12] == ["t", "line", "x", "y", "z", "xd", "yd", "zd", "qw", "qx", "qy", "qz"]
     assert names[12:18] == [f"q{i}" for i in range(1, 7)]
-    assert names[-7:] == ["fx", "fy", "fz", "clearance", "cfx", "cfy", "cfz"]
-    assert len(names) == 12 + 18 + 7
+    assert names[-10:] == ["fx", "fy", "fz", "clearance", "cfx", "cfy", "cfz",
+                           "pfx", "pfy", "pfz"]
+    assert len(names) == 12 + 18 + 10
 
 
 def test_fixed_point_formatting_matches_python_s():
@@ -74,10 +75,10 @@ def test_read_trace_refuses_what_is_not_a_trace(tmp_path: Path) -> None:
     header = ",".join(columns(6))
     cases = {
         "other.csv": ("a,b\n1,2\n", "its header is 'a,b'"),
-        "narrow.csv": (header + "\n" + "1," * 10 + "1\n", "do not have the 37 columns"),
-        "ragged.csv": (header + "\n" + ",".join(["1"] * 37) + "\n1,2\n",
-                       "line 3 has 2 columns where the header has 37"),
-        "times.csv": (header + "\n" + ",".join(["x"] + ["1"] * 36) + "\n",
+        "narrow.csv": (header + "\n" + "1," * 10 + "1\n", "do not have the 40 columns"),
+        "ragged.csv": (header + "\n" + ",".join(["1"] * 40) + "\n1,2\n",
+                       "line 3 has 2 columns where the header has 40"),
+        "times.csv": (header + "\n" + ",".join(["x"] + ["1"] * 39) + "\n",
                       "its t column has cells that are not numbers"),
     }
     for name, (text, words) in cases.items():

@@ -192,6 +192,7 @@ class OperationalSpaceController:
         self.set_gains(gains if gains is not None else Gains())
         self.obstacles = ObstacleField()
         self._press = self._ws.press  # the PRESS in effect (ON 0: none)
+        self.press_force = np.zeros(3)  # the contact force it commands, -f d [N] (the trace's)
         self.approach_speed = _force.APPROACH_SPEED  # [m/s] of a PRESS before the touch
         self.clearance = float("nan")
         self.force_sensed = np.zeros(3)
@@ -326,6 +327,7 @@ class OperationalSpaceController:
         press = self._press
         if direction is None:
             press[:] = 0.0
+            self.press_force[:] = 0.0
             return
         d = _checks.direction("direction", direction)
         press[_force.ON] = 1.0
@@ -336,6 +338,7 @@ class OperationalSpaceController:
         press[_force.TOUCHED] = 1.0 if touched else 0.0
         if not touched:
             press[_force.INTEGRAL] = 0.0
+        self.press_force[:] = -press[_force.FORCE] * d
 
     @property
     def pressing(self) -> bool:

@@ -1,11 +1,12 @@
 """The trace: one CSV row per servo tick, with the columns of the language contract.
 
 Columns: ``t, line, x, y, z, xd, yd, zd, qw, qx, qy, qz, q1..qn, dq1..dqn, tau1..taun,
-fx, fy, fz, clearance, cfx, cfy, cfz``. Each row is the state, set-point and command at the
-same instant ``t``: the tool point and its set-point [m], the tool orientation (w, x, y, z),
-the joints [rad] and rates [rad/s], the commanded torques after saturation [N m], the
-external force of a PUSH [N], the smallest clearance to an obstacle [m], empty when there is
-none, and the force the surfaces exert on the tool [N], base frame (0 when nothing touches).
+fx, fy, fz, clearance, cfx, cfy, cfz, pfx, pfy, pfz``. Each row is the state, set-point and
+command at the same instant ``t``: the tool point and its set-point [m], the tool orientation
+(w, x, y, z), the joints [rad] and rates [rad/s], the commanded torques after saturation
+[N m], the external force of a PUSH [N], the smallest clearance to an obstacle [m], empty when
+there is none, the force the surfaces exert on the tool [N], base frame (0 when nothing
+touches), and the contact force a PRESS commands, -f d [N] (0 when not pressing).
 
 Rows are kept in a preallocated block filled by a compiled kernel. A full block is formatted
 and written by a writer thread (the formatting kernel releases the GIL, so it runs on another
@@ -57,6 +58,9 @@ class TraceError(CosmosError):
 #: The contact-force columns [N] that LANGUAGE.md v1 adds after ``clearance``; a trace read
 #: back may have them or not (one written before them).
 CONTACT_COLUMNS = ("cfx", "cfy", "cfz")
+#: After them, the contact force [N] a PRESS commands (-f d: what the surface should exert on
+#: the tool), 0 when not pressing: what the sensed contact force is held to.
+PRESS_COLUMNS = ("pfx", "pfy", "pfz")
 
 
 def columns(n: int) -> list[str]:
@@ -65,12 +69,12 @@ def columns(n: int) -> list[str]:
     names += [f"q{i}" for i in range(1, n + 1)]
     names += [f"dq{i}" for i in range(1, n + 1)]
     names += [f"tau{i}" for i in range(1, n + 1)]
-    return names + ["fx", "fy", "fz", "clearance", *CONTACT_COLUMNS]
+    return names + ["fx", "fy", "fz", "clearance", *CONTACT_COLUMNS, *PRESS_COLUMNS]
 
 
 @numba.njit(cache=True, nogil=True)
 def _record(rows, k, t, line, clearance, position, setpoint, rotation, q, dq, tau, limit,
-            force, contact):
+            force, contact, commanded):
     """Fill row ``k`` of ``rows`` with one tick's columns (the torques as saturated)."""
     n = q.size
     row = rows[k]
@@ -89,6 +93,7 @@ def _record(rows, k, t, line, clearance, position, setpoint, rotation, q, dq, ta
     row[15 + 3 * n] = clearance
     for i in range(3):
         row[16 + 3 * n + i] = contact[i]
+        row[19 + 3 * n + i] = commanded[i]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -177,7 +182,7 @@ class Trace:
         # Decimals per column: t and positions to the micrometre, the line as an integer,
         # rates to 1e-5, torques to 1e-4 N m, forces to 1e-3 N, the clearance to 1e-6 m.
         self._decimals = np.array([6, 0] + [6] * 10 + [6] * n + [5] * n + [4] * n + [3] * 3 + [6]
-                                  + [3] * 3, dtype=np.int64)
+                                  + [3] * 6, dtype=np.int64)
         self._text = np.zeros(block * len(self.names) * 24, dtype=np.uint8)
         self._writer = ThreadPoolExecutor(max_workers=1, thread_name_prefix="trace")
         self._pending: Future[None] | None = None
@@ -205,7 +210,7 @@ class Trace:
             eedp = controller.eedp
             arrays = self._arrays = (eedp.position, controller.target, eedp.rotation, arm.q,
                                      arm.dq, controller.tau, self._limit, arm.force,
-                                     arm.contact_force)
+                                     arm.contact_force, controller.press_force)
             self._record = specialised(_record, self._rows, 0, 0.0, 0, 0.0, *arrays)
         self._record(self._rows, self._count, arm.t, loop.line, controller.clearance, *arrays)
         self._count += 1
@@ -369,7 +374,8 @@ def _read_header(f: IO[bytes], trace: Path) -> list[str]:
     text = line.decode("ascii", errors="replace").rstrip("\r\n")
     names = text.split(",")
     n = sum(name.startswith("tau") for name in names)
-    contract = [name for name in columns(n) if name not in CONTACT_COLUMNS]
+    contract = [name for name in columns(n)
+                if name not in CONTACT_COLUMNS and name not in PRESS_COLUMNS]
     extra = names[len(contract):]
     if (names[:len(contract)] != contract or len(line) > MAX_LINE
             or not all(_NAME.match(name) for name in extra)
