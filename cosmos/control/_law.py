@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from cosmos._compiled import numba
-from cosmos.control import _avoid, geometry
+from cosmos.control import _avoid, _force, geometry
 from cosmos.control._kinematics import point_acceleration, point_jacobian
 from cosmos.control._linalg import (
     capped_inverse_into,
@@ -175,8 +175,8 @@ def _orientation_error(qc, sp, out):
 
 @numba.njit(cache=True, nogil=True, inline="always")
 def operational_law(A, b_minus_g, J, h, position, R, q, dq, sp, gains, m, posture, posture_kp,
-                    null_kv, capped, Lam, Jbar, mu, p, state, tau, constraint, a_max, work, u0,
-                    g0, n):
+                    null_kv, capped, Lam, Jbar, mu, p, state, tau, constraint, press, period,
+                    a_max, work, u0, g0, n):
     r"""Joint torques of the decoupling law: Figure 1, eqs. (17), (16), and section 13.
 
     Args:
@@ -207,6 +207,11 @@ def operational_law(A, b_minus_g, J, h, position, R, q, dq, sp, gains, m, postur
             the tool, and the selection acts on :math:`F_m`: its normal directions are servoed
             (with the curvature's acceleration as feed-forward), its tangent ones only damped,
             at the row's damping [1/s] (:data:`cosmos.control.shapes.DAMPING`).
+        press: a PRESS row (:mod:`cosmos.control._force`); ON 0 for none. With one, the
+            motion is servoed across its direction only and the force along it
+            (:func:`cosmos.control._force.select`): :math:`F = \Lambda \Omega F_m + d F^*_f
+            + \mu - p`.
+        period: the servo period [s] (the press's integral).
         a_max: the largest :math:`K_p e` of the position [m/s^2] (0 for no bound): with
             obstacles about, the goal's attraction is bounded, so that the repulsion wins near
             them; the feed-forward and the damping are kept.
@@ -277,12 +282,22 @@ def operational_law(A, b_minus_g, J, h, position, R, q, dq, sp, gains, m, postur
                 free = (1.0 if i == k else 0.0) - projector[i, k]
                 s += projector[i, k] * stiff[k] - free_kv * free * xdot[k]
             F_m[i] = s
-    # eq. (17): F = Lambda F_m + mu - p
+    pushing = 0.0
+    if press[0] != 0.0:  # PRESS: Omega on the motion, the force along d
+        pushing = _force.select(press, Lam, e, de, F_m, xdot, period)
+    # eq. (17): F = Lambda F_m + mu - p (+ d F*_f, pressing)
     for i in range(m):
         s = mu[i] - p[i]
         for k in range(m):
             s += Lam[i, k] * F_m[k]
         F[i] = s
+    if press[0] != 0.0:
+        # d F*_f; and where the motion across d is servoed (not complying), the sensed force
+        # across d (the surface's friction) taken out of it: F += d F*_f - Omega F_s.
+        keep = 0.0 if complying else 1.0  # (complying, the free directions feel what acts)
+        s = press[8] * press[1] + press[9] * press[2] + press[10] * press[3]
+        for i in range(3):
+            F[i] += pushing * press[1 + i] - keep * (press[8 + i] - s * press[1 + i])
     # eq. (16): Gamma = J^T F
     for k in range(n):
         s = 0.0
@@ -701,7 +716,7 @@ _STATE = 33  # the length of the law's state row, the sheet's longest vector
 @numba.njit(cache=True, nogil=True)
 def _shape(n):
     """The shape (rows, width) of a :class:`Workspace`'s sheet for ``n`` joints."""
-    return 76 + 3 * n, max(_STATE, 12, geometry.CONSTRAINT_ROW, 4 * n)
+    return 77 + 3 * n, max(_STATE, 12, geometry.CONSTRAINT_ROW, _force.ROW, 4 * n)
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -711,7 +726,8 @@ def _views(sheet, n):
     In order: Lambda (6, 6), Jbar (n, 6), mu (6,), p (6,), state (33,), tau (n,), posture (n,),
     posture_kp (n,), gains (6, 12), scale (6,), params (8,), constraint, limits (2, n),
     J (6, n), h (6,), drives (2, n), and the scratch: the law's (6, 6), the EEDPs' and the
-    limits' (2 n + 24, max(n, 6)), and four vectors (n,).
+    limits' (2 n + 24, max(n, 6)), and four vectors (n,); then, after the free directions'
+    scratch (:func:`_free_views`), the press row.
     """
     Lam = sheet[0:6, 0:6]
     Jbar = sheet[6:6 + n, 0:6]
@@ -727,7 +743,7 @@ def _views(sheet, n):
             sheet[at + 6, 0:6], sheet[at + 7, 0:_PARAMS],
             sheet[at + 8, 0:geometry.CONSTRAINT_ROW], limits, J, sheet[at + 9, 0:6], drives,
             law_work, work, sheet[at + 10, 0:n], sheet[at + 11, 0:n], sheet[at + 12, 0:n],
-            sheet[at + 13, 0:n])
+            sheet[at + 13, 0:n], sheet[at + 24, 0:_force.ROW])
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -763,6 +779,7 @@ class Workspace:
             compliance constraint, and for how long, the tool may be where the arm may not
             bring it back before the tick says STRAYED; ``off_for`` [s] how long it has been.
         constraint: the compliance constraint row (zeros: none).
+        press: the PRESS row (:mod:`cosmos.control._force`; zeros: none).
         limits: the joint limits (2, n) [rad], lower then upper.
         J, h: the tool point's basic Jacobian (6, n) and :math:`\dot J \dot q` (6,).
         drives: the joints' rate limits [rad/s] and torque limits [N m] (2, n).
@@ -775,7 +792,7 @@ class Workspace:
         (self.Lambda, self.Jbar, self.mu, self.p, self.state, self.tau, self.posture,
          self.posture_kp, self.gains, self.scale, self.params, self.constraint, self.limits,
          self.J, self.h, self.drives, _, self.work, self.joint_work, _, _,
-         _) = _views(self.buffer, n)
+         _, self.press) = _views(self.buffer, n)
         self.scale[:] = 1.0
         self.drives[:] = np.inf
         self.params[PERIOD] = 1e-3
@@ -808,7 +825,7 @@ def _packed(joint_jacobians, joint_jacobians_dot, support, A, b_minus_g, g_hold,
     :data:`_FAR` times it at once; or NOT_POSITIVE.
     """
     (Lam, Jbar, mu, p, state, tau, posture, posture_kp, gains, scale, params, constraint,
-     limits, J, h, drives, law_work, work, u0, g0, qdd, part) = _views(buffer, n)
+     limits, J, h, drives, law_work, work, u0, g0, qdd, part, press) = _views(buffer, n)
     point_jacobian(joint_jacobians, position, support, J)
     point_acceleration(joint_jacobians, joint_jacobians_dot, dq, position, support, h)
     status = REGULAR
@@ -822,7 +839,7 @@ def _packed(joint_jacobians, joint_jacobians_dot, support, A, b_minus_g, g_hold,
         return NOT_POSITIVE
     operational_law(A, b_minus_g, J, h, position, R, q, dq, sp, gains, m, posture, posture_kp,
                     params[NULL_KV], status == CAPPED, Lam, Jbar, mu, p, state, tau,
-                    constraint, params[A_MAX], law_work, u0, g0, n)
+                    constraint, press, params[PERIOD], params[A_MAX], law_work, u0, g0, n)
     _avoid.joint_limits(q, limits, A, params[LIMIT_ETA], params[LIMIT_RANGE], tau, n)
     if params[A_MAX] == 0.0:  # (with obstacles about, :func:`limit_packed` runs after their push)
         status |= _limits(A, b_minus_g, dq, m, buffer, n)
@@ -848,7 +865,7 @@ def _limits(A, b_minus_g, dq, m, buffer, n):
     Returns the flags SLOWED and LIMITED (:func:`slow_free_directions`), or 0.
     """
     (Lam, _, _, _, state, tau, _, _, _, scale, params, constraint, _, J, _, drives, law_work,
-     work, _, _, qdd, part) = _views(buffer, n)
+     work, _, _, qdd, part, _) = _views(buffer, n)
     LA, _, S, _, a, V = _scratch(work, n, m)
     F_m = state[12:18]
     status = 0

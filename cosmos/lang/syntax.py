@@ -73,6 +73,13 @@ class Here:
 
 
 @value_class
+class Force:
+    """``FORCE``: the force the wrist sensor reads at run time [N], base frame."""
+
+    pos: Pos
+
+
+@value_class
 class BinOp:
     """``left op right`` with ``op`` one of ``+ - * /``."""
 
@@ -160,6 +167,7 @@ class MoveTo:
         duration: the time the move takes, or None.
         speed: the Cartesian speed of the move, or None (at most one of duration and speed).
         via: the points passed through without stopping, in order.
+        until: a guarded move's condition (UNTIL ...), or None.
     """
 
     target: Expr
@@ -168,15 +176,31 @@ class MoveTo:
     speed: Expr | None
     via: tuple[Expr, ...]
     pos: Pos
+    until: Until | None = None  # a guarded move's condition
 
 
 @value_class
 class MoveBy:
-    """``MOVE BY offset [IN duration | SPEED speed]``: relative to the current position."""
+    """``MOVE BY offset [IN duration | SPEED speed] [UNTIL ...]``: relative to where it is."""
 
     offset: Expr
     duration: Expr | None
     speed: Expr | None
+    pos: Pos
+    until: Until | None = None  # a guarded move's condition
+
+
+@value_class
+class Until:
+    """``UNTIL CONTACT``, ``UNTIL FORCE > threshold``, ``UNTIL FORCE ALONG d > threshold``.
+
+    Attributes:
+        threshold: the force [N] the sensed force must exceed, or None for CONTACT.
+        along: the direction the force is measured along, or None for its magnitude.
+    """
+
+    threshold: Expr | None
+    along: Expr | None
     pos: Pos
 
 
@@ -374,9 +398,58 @@ class Shift:
 
 @value_class
 class Forget:
-    """``FORGET name``: stop avoiding the obstacle."""
+    """``FORGET name``: stop avoiding the obstacle, or remove the surface."""
 
     name: str
+    pos: Pos
+
+
+# ---------------------------------------------------------------- contact
+
+
+@value_class
+class SurfacePlane:
+    """``SURFACE name PLANE THROUGH p NORMAL n [STIFFNESS k] [FRICTION mu]``: solid below."""
+
+    name: str
+    through: Expr
+    normal: Expr
+    stiffness: Expr | None
+    friction: Expr | None
+    pos: Pos
+
+
+@value_class
+class SurfaceBox:
+    """``SURFACE name BOX CENTER c SIZE s [RPY (r, p, y)] [STIFFNESS k] [FRICTION mu]``."""
+
+    name: str
+    center: Expr
+    size: Expr
+    orientation: Orientation | None
+    stiffness: Expr | None
+    friction: Expr | None
+    pos: Pos
+
+
+@value_class
+class SurfaceSphere:
+    """``SURFACE name SPHERE CENTER c RADIUS r [STIFFNESS k] [FRICTION mu]``."""
+
+    name: str
+    center: Expr
+    radius: Expr
+    stiffness: Expr | None
+    friction: Expr | None
+    pos: Pos
+
+
+@value_class
+class Press:
+    """``PRESS force ALONG direction``: force control along the direction, motion across it."""
+
+    force: Expr
+    along: Expr
     pos: Pos
 
 
@@ -428,7 +501,7 @@ class Program:
     file: str
 
 
-Expr = Number | Vector | Name | Here | BinOp | Neg
+Expr = Number | Vector | Name | Here | Force | BinOp | Neg
 Orientation = Rpy | Quat
 Stmt = (
     PointDef | FrameDef | LetDef
@@ -436,6 +509,7 @@ Stmt = (
     | Speed | Gains | Tool
     | ComplyLine | ComplyPlane | ComplyCircle | ComplySphere | Stiff | Push
     | AvoidSphere | AvoidCylinder | AvoidBox | AvoidCone | AvoidPlane | Shift | Forget
+    | SurfacePlane | SurfaceBox | SurfaceSphere | Press
     | Repeat | Define | Call | Print
 )
 

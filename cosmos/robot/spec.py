@@ -118,7 +118,7 @@ class ArmSpec:
         """The part of the table the compiler reads, as tuples of floats."""
         return ArmKinematics(self.name, self.dh, _floats(self.lower), _floats(self.upper),
                              {name: _floats(q) for name, q in self.postures.items()},
-                             self.capsules)
+                             self.capsules, _floats(self.torque_limit))
 
 
 def _floats(values: Any) -> tuple[float, ...]:
@@ -135,6 +135,7 @@ class ArmKinematics:
         lower, upper: joint limits (n,) [rad].
         postures: named joint configurations, each (n,) [rad].
         capsules: the links' bodies.
+        torque_limit: the actuators' torque limits (n,) [N m] (PRESS's static check).
     """
 
     name: str
@@ -143,6 +144,7 @@ class ArmKinematics:
     upper: tuple[float, ...]
     postures: dict[str, tuple[float, ...]]
     capsules: tuple[Capsule, ...] = ()
+    torque_limit: tuple[float, ...] = ()
 
     @property
     def nv(self) -> int:
@@ -223,6 +225,7 @@ def load_kinematics(table: dict) -> ArmKinematics:
         postures={k: tuple(math.radians(float(a)) for a in v)
                   for k, v in table["postures"].items()},
         capsules=_capsules(table),
+        torque_limit=tuple(float(row["torque_limit"]) for row in rows),
     )
 
 
