@@ -41,7 +41,7 @@ def test_surfaces_are_steps_with_their_shape_stiffness_and_friction():
     assert np.allclose(table.shape[shapes.AXIS], (0, 0, 1))
     assert block.shape[shapes.KIND] == shapes.BOX
     assert np.allclose(block.shape[shapes.HALF], (0.1, 0.05, 0.025))
-    rotation = block.shape[shapes.ROTATION].reshape(3, 3)
+    rotation = np.reshape(block.shape[shapes.ROTATION], (3, 3))
     assert np.allclose(rotation[:, 0], (math.cos(math.radians(30)),
                                         math.sin(math.radians(30)), 0))
     assert (block.stiffness, block.friction) == (P.DEFAULT_STIFFNESS, P.DEFAULT_FRICTION)

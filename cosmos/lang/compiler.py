@@ -1465,7 +1465,7 @@ class Compiler:
             raise self._error(f"FRICTION must be at most {P.MAX_FRICTION:g}, found {friction:g}",
                               st.friction.pos)  # type: ignore[union-attr]
         if at.is_const:
-            shape: Any = shapes.obstacle_values(kind, at.const, **fields)
+            shape: Any = shapes.obstacle_values(kind, at.const, margin=DEFAULT_MARGIN, **fields)
             static: Vec | None = shape
         else:
             fn = at.deferred
