@@ -202,15 +202,15 @@ def joint_speeds(trace) -> np.ndarray:
 EDGE = "(0.75, -0.15, 0.30)"  # the push from here takes the elbow to straight
 
 
-def test_near_the_elbow_singularity_the_stiff_direction_keeps_its_decoupled_response(tmp_path):
+def test_near_the_elbow_singularity_the_tool_stays_on_the_plane(tmp_path):
     """The push takes the arm to the edge of the workspace, the elbow to straight. Its joints
     meet their rate limits there (the PUMA's published speeds, 95 % of them) and joint 2 its
-    torque limit: the free directions give way, the stiff one does not. Under the push the tool
-    is off the plane by the push's own coupling, (J A^-1 J^T F)_z / K_p (2.4-2.9 mm at the
-    default K_p = 400); after it, the off-plane only decays on the decoupled response, within
-    1 mm 0.15 s into the WAIT and never further off than the push left it. (Before the free
-    directions gave way, the joints' clamp took the tool from 0.8 mm at the push's end to
-    4.2 mm off in the WAIT, back within 1 mm 0.21 s into it.)"""
+    torque limit: the free directions give way, the stiff one does not. The push's own
+    coupling off the plane, (J A^-1 J^T F)_z / K_p (2.4-2.9 mm at the default K_p = 400), is
+    cancelled with the wrist sensor's reading: the tool stays within 1 mm of the plane under
+    the push and through the WAITs. (Before the free directions gave way, the joints' clamp
+    took the tool 4.2 mm off in the WAIT; before the sensor's feed-forward, the coupling left it
+    2.7 mm off at the push's end.)"""
     status, err, trace = run_text(pushed(EDGE, wait="WAIT 1 S\nWAIT 2 S"), tmp_path)
     assert status == 0, err
     line, z, t = trace["line"], trace["z"], trace["t"]
@@ -219,20 +219,14 @@ def test_near_the_elbow_singularity_the_stiff_direction_keeps_its_decoupled_resp
     elbow = elbow_from_straight(trace)
     push, wait = line == 3, line == 4
     assert elbow[push].min() < 0.5  # the push reached the straight elbow
-    # Under the push, after its first 0.2 s (the stiff direction's own rise to the deflection):
-    # the coupling's deflection, nothing more.
     late = push & (t > t[push][0] + 0.2)
     expected = coupling_deflection(trace, late, np.array([10.0, 0.0, 0.0]), 400.0)
-    assert 2e-3 < np.abs(expected).min() and np.abs(expected).max() < 3e-3
-    assert np.abs(off[late] - np.abs(expected)).max() < 0.35e-3
-    # The WAIT: never further off than the push left it; within 1 mm from 0.15 s on.
-    left = off[np.nonzero(push)[0][-1]]
-    assert off[wait].max() <= left + 0.05e-3
-    assert off[wait & (t >= t[wait][0] + 0.15)].max() < 1e-3
-    assert off[line == 5].max() < 1e-4  # and held
+    assert 2e-3 < np.abs(expected).min()  # what the coupling alone would do: 2-3 mm
+    assert off[push | wait | (line == 5)].max() < 1e-3  # the plane held within 1 mm
+    assert off[line == 5].max() < 1e-4  # and at rest on it
     assert elbow[wait | (line == 5)].max() < 6.0  # near the singularity all along
     # The joints within their speed limits (the model's; the controller keeps 95 % of them,
-    # up to what the push, which it does not know, adds in a servo period).
+    # up to what the push adds in a servo period).
     speed = np.abs(joint_speeds(trace)) / puma560().model.velocityLimit
     assert speed.max() < 0.96
 

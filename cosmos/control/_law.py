@@ -176,7 +176,7 @@ def _orientation_error(qc, sp, out):
 @numba.njit(cache=True, nogil=True, inline="always")
 def operational_law(A, b_minus_g, J, h, position, R, q, dq, sp, gains, m, posture, posture_kp,
                     null_kv, capped, Lam, Jbar, mu, p, state, tau, constraint, press, period,
-                    a_max, work, u0, g0, n):
+                    a_max, work, u0, g0, n, sensor):
     r"""Joint torques of the decoupling law: Figure 1, eqs. (17), (16), and section 13.
 
     Args:
@@ -212,6 +212,12 @@ def operational_law(A, b_minus_g, J, h, position, R, q, dq, sp, gains, m, postur
             (:func:`cosmos.control._force.select`): :math:`F = \Lambda \Omega F_m + d F^*_f
             + \mu - p`.
         period: the servo period [s] (the press's integral).
+        sensor: scratch (7, 6): complying, the sensed force
+            (``press[8:11]``, which the controller fills while complying or pressing) is fed
+            forward in the constraint's stiff directions: the acceleration it gives the tool,
+            :math:`\Lambda^{-1} (F_s, 0)`, has its part :math:`a_n` normal to the constraint
+            cancelled, :math:`F \mathrel{-}= \Lambda (a_n, 0)` (less its part along a PRESS's
+            direction, which the force loop holds); the free directions feel it whole.
         a_max: the largest :math:`K_p e` of the position [m/s^2] (0 for no bound): with
             obstacles about, the goal's attraction is bounded, so that the repulsion wins near
             them; the feed-forward and the damping are kept.
@@ -291,6 +297,22 @@ def operational_law(A, b_minus_g, J, h, position, R, q, dq, sp, gains, m, postur
         for k in range(m):
             s += Lam[i, k] * F_m[k]
         F[i] = s
+    sensor_L, sensor_y = sensor[0:6], sensor[6]
+    if complying and cholesky(Lam, m, sensor_L):
+        # A push's coupling off the constraint cancelled with the sensor: F -= Lambda (a_n, 0),
+        # a_n = Omega_n (Lambda^-1 (F_s, 0))_lin (its part along a PRESS's d left to the loop).
+        for i in range(m):
+            sensor_y[i] = press[8 + i] if i < 3 else 0.0
+        cholesky_solve_vector(sensor_L, m, sensor_y, sensor_y)
+        for i in range(3):
+            stiff[i] = (projector[i, 0] * sensor_y[0] + projector[i, 1] * sensor_y[1]
+                        + projector[i, 2] * sensor_y[2])
+        if press[0] != 0.0:
+            s = stiff[0] * press[1] + stiff[1] * press[2] + stiff[2] * press[3]
+            for i in range(3):
+                stiff[i] -= s * press[1 + i]
+        for i in range(m):
+            F[i] -= Lam[i, 0] * stiff[0] + Lam[i, 1] * stiff[1] + Lam[i, 2] * stiff[2]
     if press[0] != 0.0:
         # d F*_f; and where the motion across d is servoed (not complying), the sensed force
         # across d (the surface's friction) taken out of it: F += d F*_f - Omega F_s.
@@ -716,7 +738,7 @@ _STATE = 33  # the length of the law's state row, the sheet's longest vector
 @numba.njit(cache=True, nogil=True)
 def _shape(n):
     """The shape (rows, width) of a :class:`Workspace`'s sheet for ``n`` joints."""
-    return 77 + 3 * n, max(_STATE, 12, geometry.CONSTRAINT_ROW, _force.ROW, 4 * n)
+    return 84 + 3 * n, max(_STATE, 12, geometry.CONSTRAINT_ROW, _force.ROW, 4 * n)
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -755,6 +777,13 @@ def _free_views(sheet, n):
     at = 66 + 3 * n  # (after :func:`_views`' rows)
     return (sheet[at:at + 2, 0:3], sheet[at + 2:at + 4, 0:n], sheet[at + 4:at + 6, 0:n],
             sheet[at + 6:at + 9, 0:4 * n], sheet[at + 9, 0:2])
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _sensor_view(sheet, n):
+    """The scratch of the sensed force's feed-forward while complying (7, 6): L, then y."""
+    at = 77 + 3 * n  # (after the press row)
+    return sheet[at:at + 7, 0:6]
 
 
 class Workspace:
@@ -839,7 +868,8 @@ def _packed(joint_jacobians, joint_jacobians_dot, support, A, b_minus_g, g_hold,
         return NOT_POSITIVE
     operational_law(A, b_minus_g, J, h, position, R, q, dq, sp, gains, m, posture, posture_kp,
                     params[NULL_KV], status == CAPPED, Lam, Jbar, mu, p, state, tau,
-                    constraint, press, params[PERIOD], params[A_MAX], law_work, u0, g0, n)
+                    constraint, press, params[PERIOD], params[A_MAX], law_work, u0, g0, n,
+                    _sensor_view(buffer, n))
     _avoid.joint_limits(q, limits, A, params[LIMIT_ETA], params[LIMIT_RANGE], tau, n)
     if params[A_MAX] == 0.0:  # (with obstacles about, :func:`limit_packed` runs after their push)
         status |= _limits(A, b_minus_g, dq, m, buffer, n)

@@ -385,7 +385,7 @@ class OperationalSpaceController:
         if force_sensed is not None:
             self.force_sensed = force_sensed
         press = self._press
-        if press[0]:  # (the force loop reads the sensor in the tick)
+        if press[0] or self._ws.constraint[0]:  # (the tick reads the sensor: PRESS, COMPLY)
             press[8], press[9], press[10] = self.force_sensed
         avoiding = bool(self.obstacles.names)
         if avoiding is not self._attracting:  # the goal's pull bounded while obstacles are about
