@@ -244,3 +244,15 @@ def test_the_plot_draws_the_sensed_force_against_the_commanded(wipe):
     commanded = next(line for line in axes.get_lines() if line.get_label() == "pfz")
     assert set(np.unique(commanded.get_ydata())) <= {0.0, 15.0, 20.0}  # -f d: 15 N, then 20
     assert "PRESS" in axes.get_title(loc="left")
+
+
+def test_a_guarded_via_move_stops_on_the_way(tmp_path):
+    source = DOWN.format(k=50000).replace(
+        "MOVE BY (0, 0, -0.05) SPEED 0.02 UNTIL CONTACT",
+        "MOVE TO (0.60, -0.05, 0.20) VIA (0.57, -0.05, 0.26) IN 4 S UNTIL CONTACT")
+    status, _, err, trace = run(source + "PRINT HERE\n", tmp_path)
+    assert status == 0, err
+    guarded = trace["line"] == 5
+    assert trace["cfz"][guarded].max() < 25.0
+    assert abs(trace["z"][-1] - TABLE_Z) < 1e-3  # stopped on the table, short of its target
+    assert trace["x"][-1] < 0.60 - 5e-3

@@ -145,6 +145,20 @@ def test_the_arm_keeps_servoing_between_statements(session):
     assert "least clearance" in session.where()
 
 
+def test_where_shows_the_sensed_force_the_surface_touched_and_the_press(session):
+    for line in ("TOOL (0, 0, 0.10)", "MOVE JOINTS (0, 45, -180, 0, -45, 0) IN 2 S",
+                 "SURFACE table PLANE THROUGH (0, 0, 0.25) NORMAL (0, 0, 1)",
+                 "MOVE TO (0.55, -0.05, 0.27)",
+                 "MOVE BY (0, 0, -0.05) SPEED 0.02 UNTIL CONTACT",
+                 "PRESS 12 N ALONG (0, 0, -1)"):
+        assert session.execute(line), line
+    where = session.where()
+    force = next(line for line in where.splitlines() if line.startswith("force"))
+    z = float(re.search(r"\(([-0-9.]+), ([-0-9.]+), ([-0-9.]+)\) N", force)[3])
+    assert z == pytest.approx(12.0, rel=0.05)  # the table pushes up on the tool: +z
+    assert "touching table" in force and "pressing 12 N along (0.0000, 0.0000, -1.0000)" in force
+
+
 def test_meta_commands(session, tmp_path):
     program = tmp_path / "prog.cos"
     # (in 1 s: in 0.5 s joint 1 would pass its speed limit of 100 deg/s)
