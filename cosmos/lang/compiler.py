@@ -1387,14 +1387,18 @@ class Compiler:
                     radius=self._positive(st.radius, Kind.LENGTH, "RADIUS"),
                     length=self._positive(st.length, Kind.LENGTH, "LENGTH"))
 
-    def _AvoidBox(self, st: S.AvoidBox) -> None:
+    def _box(self, st: S.AvoidBox | S.SurfaceBox) -> dict[str, Any]:
+        """A box's SIZE (three sizes > 0) and rotation (RPY or QUAT, or none), as fields."""
         size = self.constant(st.size, Kind.LENGTH, 3, "SIZE")
         if any(s <= 0 for s in size):
             raise self._error(f"a box needs three sizes more than 0, found {self._show(size)}",
                               st.size.pos)
         rotation = None if st.orientation is None else \
             V.matrix_from_quat(self._orientation(st.orientation))
-        self._avoid(st, st.name, "box", st.center, st.margin, size=size, rotation=rotation)
+        return {"size": size, "rotation": rotation}
+
+    def _AvoidBox(self, st: S.AvoidBox) -> None:
+        self._avoid(st, st.name, "box", st.center, st.margin, **self._box(st))
 
     def _AvoidCone(self, st: S.AvoidCone) -> None:
         angle = self._positive(st.angle, Kind.ANGLE, "ANGLE")
@@ -1487,13 +1491,7 @@ class Compiler:
         self._surface(st, "plane", st.through, axis=self._direction(st.normal, "NORMAL"))
 
     def _SurfaceBox(self, st: S.SurfaceBox) -> None:
-        size = self.constant(st.size, Kind.LENGTH, 3, "SIZE")
-        if any(s <= 0 for s in size):
-            raise self._error(f"a box needs three sizes more than 0, found {self._show(size)}",
-                              st.size.pos)
-        rotation = None if st.orientation is None else \
-            V.matrix_from_quat(self._orientation(st.orientation))
-        self._surface(st, "box", st.center, size=size, rotation=rotation)
+        self._surface(st, "box", st.center, **self._box(st))
 
     def _SurfaceSphere(self, st: S.SurfaceSphere) -> None:
         self._surface(st, "sphere", st.center,
