@@ -199,6 +199,7 @@ class OperationalSpaceController:
         self.set_gains(gains if gains is not None else Gains())
         self.obstacles = ObstacleField()
         self._press = self._ws.press  # the PRESS in effect (ON 0: none)
+        self._press_sensed = self._press[_force.SENSED]  # (where the tick reads the sensor)
         self.press_force = np.zeros(3)  # the contact force it commands, -f d [N] (the trace's)
         self.approach_speed = _force.APPROACH_SPEED  # [m/s] of a PRESS before the touch
         self.clearance = float("nan")
@@ -384,9 +385,8 @@ class OperationalSpaceController:
         """
         if force_sensed is not None:
             self.force_sensed = force_sensed
-        press = self._press
-        if press[0] or self._ws.constraint[0]:  # (the tick reads the sensor: PRESS, COMPLY)
-            press[8], press[9], press[10] = self.force_sensed
+        if self._press[0] or self._ws.constraint[0]:  # (the tick reads the sensor)
+            self._press_sensed[:] = self.force_sensed
         avoiding = bool(self.obstacles.names)
         if avoiding is not self._attracting:  # the goal's pull bounded while obstacles are about
             self._ws.params[_law.A_MAX] = self._attraction if avoiding else 0.0
