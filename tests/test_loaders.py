@@ -381,7 +381,9 @@ def test_plot_writes_exactly_the_path_given(trace_text, tmp_path):
     assert status == 0 and b"<svg" in (tmp_path / "vector.svg").read_bytes()[:500]
 
 
-@pytest.mark.skipif(not Path("/dev/full").exists(), reason="no /dev/full here")
+@pytest.mark.skipif(not Path("/dev/full").exists(),
+                    reason="the full-disk case needs Linux's /dev/full, a device every write "
+                    "to fails on")
 def test_plot_to_dev_full_is_a_write_error(trace_text, tmp_path):
     """It wrote /dev/full.png before."""
     listing = set(os.listdir("/dev"))

@@ -15,47 +15,72 @@ from cosmos.control import geometry as G
 from cosmos.errors import ArgumentError
 
 
-class ObstacleField:
-    """A set of named obstacles, as the rows a compiled kernel reads.
+class NamedRows:
+    """Named rows of floats that a compiled kernel reads: the first :attr:`count` are in use.
+
+    The table of the obstacles here and of the simulator's surfaces. Rows are kept in the
+    order they were added; the array doubles when it is full (so it may be a new array).
+
+    Attributes:
+        rows: (capacity, width).
+        names: the names of the rows in use, in their order.
+    """
+
+    #: What a row is, for messages ("obstacle"); and the name's own word in them.
+    what = "row"
+    label = "name"
+
+    def __init__(self, capacity: int, width: int) -> None:
+        self.rows = np.zeros((capacity, width))
+        self.names: list[str] = []
+
+    @property
+    def count(self) -> int:
+        """How many rows are in use."""
+        return len(self.names)
+
+    def add(self, name: str, row: npt.ArrayLike) -> None:
+        """Add ``row`` (checked by the caller) as ``name``, which no row in use has."""
+        if name in self.names:
+            raise ArgumentError(self.label, f"a name no other {self.what} has", repr(name))
+        if self.count == len(self.rows):
+            self.rows = np.vstack([self.rows, np.zeros_like(self.rows)])
+        self.rows[self.count] = row
+        self.names.append(name)
+
+    def index(self, name: str) -> int:
+        """The row of ``name``; the error lists the names there are."""
+        try:
+            return self.names.index(name)
+        except ValueError:
+            known = ", ".join(self.names) or "none"
+            raise ArgumentError(self.what, f"one of the {self.what}s ({known})",
+                                repr(name)) from None
+
+    def remove(self, name: str) -> None:
+        """Remove row ``name``; the rows after it move up."""
+        i = self.index(name)
+        self.rows[i:self.count - 1] = self.rows[i + 1:self.count].copy()
+        self.rows[self.count - 1] = 0.0
+        del self.names[i]
+
+
+class ObstacleField(NamedRows):
+    """A set of named obstacles, as the rows a compiled kernel reads (:class:`NamedRows`).
 
     Attributes:
         rows: (capacity, ROW); the first :attr:`count` are the active obstacles.
         names: their names, in the order of the rows.
     """
 
-    def __init__(self, capacity: int = 16) -> None:
-        self.rows = np.zeros((capacity, G.ROW))
-        self.names: list[str] = []
+    what = "obstacle"
 
-    @property
-    def count(self) -> int:
-        """How many obstacles are active."""
-        return len(self.names)
+    def __init__(self, capacity: int = 16) -> None:
+        super().__init__(capacity, G.ROW)
 
     def add(self, name: str, row: npt.ArrayLike) -> None:
         """Avoid obstacle ``name`` (a row of :func:`cosmos.control.geometry.obstacle_row`)."""
-        if name in self.names:
-            raise ArgumentError("name", "a name no other obstacle has", repr(name))
-        values = _checks.vector("row", row, G.ROW)
-        if self.count == len(self.rows):
-            self.rows = np.vstack([self.rows, np.zeros_like(self.rows)])
-        self.rows[self.count] = values
-        self.names.append(name)
-
-    def index(self, name: str) -> int:
-        """The row of obstacle ``name``; the error lists the obstacles there are."""
-        try:
-            return self.names.index(name)
-        except ValueError:
-            known = ", ".join(self.names) or "none"
-            raise ArgumentError("obstacle", f"one of the obstacles ({known})", repr(name)) from None
-
-    def remove(self, name: str) -> None:
-        """Stop avoiding obstacle ``name``."""
-        i = self.index(name)
-        self.rows[i:self.count - 1] = self.rows[i + 1:self.count].copy()
-        self.rows[self.count - 1] = 0.0
-        del self.names[i]
+        super().add(name, _checks.vector("row", row, G.ROW))
 
     def shift(self, name: str, target: npt.ArrayLike, start: float, duration: float) -> None:
         """Move obstacle ``name`` to ``target`` (3,) [m], from time ``start`` for ``duration`` [s].

@@ -277,17 +277,9 @@ class Interpreter:
             duration = self._duration(step, length, start, goal, mode)
             path = CartesianLine(start.position, start.orientation, goal.position,
                                  goal.orientation, duration)
-        guard = step.until
-        if guard is None:
-            self._collisions = bool(self.stiffness) and self.pressing is None
-            try:
-                self._follow(path, mode)
-                self.hold = goal
-                self._settle_cartesian(goal, mode, step, duration)
-            finally:
-                self._collisions = False
-            return
-        self._guard = guard
+        guard = self._guard = step.until
+        # A plain move watches for collisions with surfaces (not while pressing on one).
+        self._collisions = guard is None and bool(self.stiffness) and self.pressing is None
         try:
             self._follow(path, mode)
             self.hold = goal
@@ -297,7 +289,9 @@ class Interpreter:
             self._stop_guarded(mode, step)
             return
         finally:
-            self._guard = None
+            self._guard, self._collisions = None, False
+        if guard is None:
+            return
         sensed = self._sensed()
         raise ExecutionError(
             f"the guarded move reached its target without {guard.words()}: the sensed force "
@@ -316,11 +310,8 @@ class Interpreter:
         self.mode = mode
         self._joint_hold = None
         self._hold_setpoint()
-        velocity = self.controller.tool_velocity
-        for _ in range(self._ticks(self.tol.settle) + 1):
-            self._tick()
-            if math.hypot(velocity[0], velocity[1], velocity[2]) <= self.tol.speed:
-                return
+        if self._come_to_rest(self.tol.settle):
+            return
         raise ExecutionError(f"the guarded move met {step.until.words()} "  # type: ignore[union-attr]
                              f"but the arm did not come to rest within {self.tol.settle:g} s",
                              step.location)
@@ -637,11 +628,7 @@ class Interpreter:
                            else self.hold.orientation)
         self.mode, self._joint_hold = TaskMode.POSE, None
         self._hold_setpoint()
-        velocity = self.controller.tool_velocity
-        for _ in range(self._ticks(COLLISION_SETTLE)):  # the servo brings it to rest there
-            self._tick()
-            if math.hypot(velocity[0], velocity[1], velocity[2]) <= self.tol.speed:
-                break
+        self._come_to_rest(COLLISION_SETTLE)  # the servo brings it to rest there
         raise ExecutionError(
             f"collision: the tool met surface '{name}' with {size:.1f} N (more than the "
             f"{COLLISION_FORCE:g} N of a plain move; a guarded move, MOVE ... UNTIL CONTACT, "
@@ -665,6 +652,18 @@ class Interpreter:
         self.hold = P.Pose(*self._pose_of_joint_hold())
         self._hold_setpoint()
         return braking
+
+    def _come_to_rest(self, seconds: float) -> bool:
+        """Servo the hold until the tool is at rest (slower than the tolerance); whether it was.
+
+        At most ``seconds`` [s].
+        """
+        velocity = self.controller.tool_velocity
+        for _ in range(self._ticks(seconds) + 1):
+            self._tick()
+            if math.hypot(velocity[0], velocity[1], velocity[2]) <= self.tol.speed:
+                return True
+        return False
 
     def _ticks(self, duration: float) -> int:
         return max(0, int(round(duration * self.rate)))

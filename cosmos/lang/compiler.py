@@ -1364,18 +1364,25 @@ class Compiler:
         at = self._point(origin, "the obstacle's position")
         rho_0 = self._positive(margin, Kind.LENGTH, "MARGIN") if margin is not None else \
             DEFAULT_MARGIN
-        if at.is_const:
-            row: Any = shapes.obstacle_values(kind, at.const, margin=rho_0, **fields)
-            static: Vec | None = row
-        else:
-            fn = at.deferred
-            assert fn is not None
-            row = P.Deferred(lambda ctx: shapes.obstacle_row(kind, fn(ctx), margin=rho_0,
-                                                             **fields))
-            static = None
+        row, static = self._shape(kind, at, rho_0, fields)
         self._define(name, "obstacle", st, st.pos)
         self.obstacles[name] = static
         self._add(P.Avoid(self.location(st.pos), name, row))
+
+    @staticmethod
+    def _shape(kind: str, at: Val, margin: float, fields: dict[str, Any]) -> tuple[Any, Vec | None]:
+        """An obstacle row (a surface's shape too) at ``at``: constant, or deferred to the run.
+
+        Returns the row for the plan (a tuple, or a :class:`P.Deferred` one) and the row the
+        static checks read (None when only the run time knows it).
+        """
+        if at.is_const:
+            row = shapes.obstacle_values(kind, at.const, margin=margin, **fields)
+            return row, row
+        fn = at.deferred
+        assert fn is not None
+        return P.Deferred(lambda ctx: shapes.obstacle_row(kind, fn(ctx), margin=margin,
+                                                          **fields)), None
 
     def _AvoidSphere(self, st: S.AvoidSphere) -> None:
         self._avoid(st, st.name, "sphere", st.center, st.margin,
@@ -1468,15 +1475,7 @@ class Compiler:
         if friction > P.MAX_FRICTION:
             raise self._error(f"FRICTION must be at most {P.MAX_FRICTION:g}, found {friction:g}",
                               st.friction.pos)  # type: ignore[union-attr]
-        if at.is_const:
-            shape: Any = shapes.obstacle_values(kind, at.const, margin=DEFAULT_MARGIN, **fields)
-            static: Vec | None = shape
-        else:
-            fn = at.deferred
-            assert fn is not None
-            shape = P.Deferred(lambda ctx: shapes.obstacle_row(kind, fn(ctx),
-                                                               **fields))
-            static = None
+        shape, static = self._shape(kind, at, DEFAULT_MARGIN, fields)
         self._define(st.name, "surface", st, st.pos)
         self.surfaces[st.name] = static
         if static is not None and self.position is not None and not self.complying:

@@ -221,6 +221,14 @@ def _collect(options: tuple[_Option, ...]) -> dict[str, _Option]:
     return found
 
 
+def _surface(node: Any, surface: Token, name: Token, first: S.Expr, second: S.Expr,
+             options: tuple[_Option, ...]) -> Any:
+    """A SURFACE PLANE or SPHERE: its two parts, then STIFFNESS and FRICTION in any order."""
+    found = _collect(options)
+    return node(name.value, first, second, _value(found.get("STIFFNESS")),
+                _value(found.get("FRICTION")), _span(surface, options[-1] if options else second))
+
+
 @v_args(inline=True)
 class _ToSyntax(Transformer):
     """Lark callbacks, one per grammar rule: each gets the rule's tokens and built nodes.
@@ -417,10 +425,13 @@ class _ToSyntax(Transformer):
         self, surface: Token, name: Token, _kind: Token,
         _through: Token, through: S.Expr, _normal: Token, normal: S.Expr, *options: _Option,
     ) -> S.SurfacePlane:
-        found = _collect(options)
-        return S.SurfacePlane(name.value, through, normal, _value(found.get("STIFFNESS")),
-                              _value(found.get("FRICTION")),
-                              _span(surface, options[-1] if options else normal))
+        return _surface(S.SurfacePlane, surface, name, through, normal, options)
+
+    def surface_sphere(
+        self, surface: Token, name: Token, _kind: Token,
+        _center: Token, center: S.Expr, _radius: Token, radius: S.Expr, *options: _Option,
+    ) -> S.SurfaceSphere:
+        return _surface(S.SurfaceSphere, surface, name, center, radius, options)
 
     def surface_box(
         self, surface: Token, name: Token, _kind: Token,
@@ -434,15 +445,6 @@ class _ToSyntax(Transformer):
 
     def press(self, keyword: Token, force: S.Expr, _along: Token, along: S.Expr) -> S.Press:
         return S.Press(force, along, _span(keyword, along))
-
-    def surface_sphere(
-        self, surface: Token, name: Token, _kind: Token,
-        _center: Token, center: S.Expr, _radius: Token, radius: S.Expr, *options: _Option,
-    ) -> S.SurfaceSphere:
-        found = _collect(options)
-        return S.SurfaceSphere(name.value, center, radius, _value(found.get("STIFFNESS")),
-                               _value(found.get("FRICTION")),
-                               _span(surface, options[-1] if options else radius))
 
     # control and output
 

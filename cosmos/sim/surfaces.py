@@ -17,6 +17,7 @@ import numpy.typing as npt
 
 from cosmos import _checks
 from cosmos.control import shapes
+from cosmos.control.obstacles import NamedRows
 from cosmos.errors import ArgumentError
 from cosmos.sim._contact import DAMPING, FRICTION, STIFFNESS, SURFACE_ROW
 
@@ -70,49 +71,25 @@ def surface_row(kind: str, origin: npt.ArrayLike, *, normal: npt.ArrayLike = (0.
     return row
 
 
-class Surfaces:
-    """A set of named surfaces, as the rows the contact kernels read.
+class Surfaces(NamedRows):
+    """A set of named surfaces, as the rows the contact kernels read (:class:`NamedRows`).
 
     Attributes:
         rows: (capacity, SURFACE_ROW); the first :attr:`count` are the active surfaces.
         names: their names, in the order of the rows.
     """
 
+    what = "surface"
+    label = "surface name"
+
     def __init__(self, capacity: int = 8) -> None:
-        self.rows = np.zeros((capacity, SURFACE_ROW))
-        self.names: list[str] = []
+        super().__init__(capacity, SURFACE_ROW)
 
-    @property
-    def count(self) -> int:
-        """How many surfaces there are."""
-        return len(self.names)
-
-    def add(self, name: str, row: np.ndarray) -> None:
+    def add(self, name: str, row: npt.ArrayLike) -> None:
         """Add surface ``name`` (a row of :func:`surface_row`); the rows may be a new array."""
         if not isinstance(name, str) or not name:
             raise ArgumentError("surface name", "a non-empty name", repr(name))
-        if name in self.names:
-            raise ArgumentError("surface name", "a name no other surface has", repr(name))
-        if self.count == len(self.rows):
-            self.rows = np.vstack([self.rows, np.zeros_like(self.rows)])
-        self.rows[self.count] = row
-        self.names.append(name)
-
-    def index(self, name: str) -> int:
-        """The row of surface ``name``; the error lists the surfaces there are."""
-        try:
-            return self.names.index(name)
-        except ValueError:
-            known = ", ".join(self.names) or "none"
-            raise ArgumentError("surface", f"one of the surfaces ({known})",
-                                repr(name)) from None
-
-    def remove(self, name: str) -> None:
-        """Remove surface ``name``."""
-        i = self.index(name)
-        self.rows[i:self.count - 1] = self.rows[i + 1:self.count].copy()
-        self.rows[self.count - 1] = 0.0
-        del self.names[i]
+        super().add(name, row)
 
 
 @dataclass(frozen=True)
