@@ -13,7 +13,8 @@ Prints, for the PUMA 560 at a non-singular configuration:
   (e) the closed-loop tick (controller and simulator, ServoLoop.tick) with one surface the
       tool is held into (a set-point under it), with PRESS 15 N on it (force control), and
       with one surface 5 cm away (not touching), against the same loop without a surface, in
-      five interleaved rounds.
+      nine interleaved rounds; and the servo tick alone (the controller's command) of the loop
+      with PRESS against that of the loop without a surface.
 
 Medians over repeated batches; the ratio is the figure to compare across machines, since both
 sides are measured in the same run on the same (shared, noisy) machine.
@@ -28,6 +29,7 @@ import statistics
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -100,6 +102,16 @@ def contact_loop(gap: float | None, press: bool = False) -> ServoLoop:
     return loop
 
 
+def loop_command(loop: ServoLoop) -> Callable[[], object]:
+    """The servo tick alone of a loop: its controller's command at the arm's state, sensor in."""
+    arm, controller, setpoint, mode = loop.arm, loop.controller, loop.setpoint, loop.mode
+
+    def command() -> object:
+        return controller.command(arm.q, arm.dq, setpoint, mode, arm.t, arm.force_sensed)
+
+    return command
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer repeats (a smoke run)")
@@ -169,11 +181,18 @@ def main(argv: list[str] | None = None) -> int:
     assert abs(loops["press"].arm.contact_force[2] - 15.0) < 0.5, "PRESS did not settle"
     times: dict[str, list[float]] = {name: [] for name in loops}
     contact_ratios: dict[str, list[float]] = {"contact": [], "apart": [], "press": []}
-    for _ in range(5):
+    commands = {name: loop_command(loops[name]) for name in ("plain", "press")}
+    t_command: dict[str, list[float]] = {name: [] for name in commands}
+    press_ratios: list[float] = []
+    rounds_e = 9
+    for _ in range(rounds_e):
         for name, each in loops.items():
             times[name].append(median_us(each.tick, repeats=repeats, batch=batch))
         for name in contact_ratios:
             contact_ratios[name].append(times[name][-1] / times["plain"][-1])
+        for name, command in commands.items():
+            t_command[name].append(median_us(command, repeats=repeats, batch=batch))
+        press_ratios.append(t_command["press"][-1] / t_command["plain"][-1])
     plain_loop = statistics.median(times["plain"])
     print(f"  (e) closed-loop tick (ServoLoop.tick: controller and simulator), "
           f"{plain_loop:.2f} us without a surface:")
@@ -182,8 +201,13 @@ def main(argv: list[str] | None = None) -> int:
                         ("apart", "one surface, not touching (5 cm)  ")):
         ratios_e = contact_ratios[name]
         print(f"      {words} {statistics.median(times[name]):8.2f} us   ratio  "
-              f"{statistics.median(ratios_e):5.2f} x (median of 5 triples' ratios, "
+              f"{statistics.median(ratios_e):5.2f} x (median of {rounds_e} rounds' ratios, "
               f"{min(ratios_e):.2f}-{max(ratios_e):.2f})")
+    print(f"      the servo tick alone (controller.command), PRESS 15 N on it "
+          f"{statistics.median(t_command['press']):6.2f} us   ratio  "
+          f"{statistics.median(press_ratios):5.2f} x the same loop's without a surface "
+          f"({statistics.median(t_command['plain']):.2f} us; {min(press_ratios):.2f}-"
+          f"{max(press_ratios):.2f})")
     # The closed loops in rounds, each beside a measurement of computeAllTerms, so that a
     # slow minute slows both sides of each round's ratio alike.
     rounds = 3 if args.quick else 7

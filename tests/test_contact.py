@@ -103,6 +103,29 @@ def test_without_surfaces_the_sensor_reads_the_push_alone():
     assert arm.touching() == []
 
 
+
+def test_the_force_is_the_state_s_while_the_tool_sinks_and_slides():
+    """The kernel carries the tool from the last dynamics' kinematics to the state: exact to
+    well under a micrometre at these speeds (the force to 0.01 N at 50 000 N/m)."""
+    loop, arm = pressing_loop()
+    z_table = tool_point(arm)[2] - 0.002
+    arm.add_surface("table", "plane", (0.0, 0.0, z_table), normal=(0, 0, 1), friction=0.0)
+    damper = arm.surface("table")[-3]  # (its row: the shape, then k, c, mu, the force)
+    x0 = loop.setpoint.cartesian[0]
+    compared = 0
+    for k in range(1500):  # down at 20 mm/s to 4 mm under it, then 5 cm along x at 0.1 m/s
+        loop.setpoint.cartesian[2] = max(z_table + 0.002 - 0.02 * k * 1e-3, z_table - 0.004)
+        loop.setpoint.cartesian[0] = x0 + 0.1 * max(k - 800, 0) * 1e-3 if k < 1300 else \
+            x0 + 0.05
+        loop.tick()
+        depth = z_table - tool_point(arm)[2]  # (Pinocchio's kinematics at the state)
+        sinking = -arm.tool_velocity()[2]
+        expected = max(50_000.0 * depth + damper * sinking, 0.0) if depth > 0.0 else 0.0
+        assert arm.contact_force[2] == pytest.approx(expected, abs=0.01)
+        compared += expected > 5.0
+    assert compared > 1000  # (pressed through most of it, sliding in 500 ticks)
+
+
 # -- stability against stiff surfaces --------------------------------------------------------
 
 
@@ -264,6 +287,31 @@ def test_a_forearm_driven_into_a_block_is_a_protective_stop_naming_the_link_and_
     braking = loop.brake()
     assert braking < 0.5
     assert np.max(np.abs(arm.dq)) <= 1e-3  # braked to rest, and held
+
+
+def test_a_forearm_swung_down_at_a_table_at_1_m_s_is_caught_within_a_tick_of_it():
+    """The links are watched again only when they could have crossed their clearance at 10 m/s:
+    a forearm falling onto a table at almost 1 m/s is caught as it enters it."""
+    robot = puma560()
+    controller, arm = OperationalSpaceController(robot), Simulator(robot)
+    loop = ServoLoop(controller, arm)
+    loop.mode = TaskMode.JOINT
+    arm.add_surface("table", "plane", (0.0, 0.0, 0.45), normal=(0, 0, 1))
+    assert arm.collision is None
+    q0, joints = robot.posture("home").copy(), loop.setpoint.joints
+    with pytest.raises(ProtectiveStop) as caught:
+        for k in range(1000):  # the shoulder (joint 2) to -1.4 rad/s in 0.2 s, then on
+            t = k * 1e-3
+            joints[0] = q0
+            joints[0][1] -= 1.4 * (t * t / 0.4 if t < 0.2 else t - 0.1)
+            joints[1] = 0.0
+            joints[1][1] = -1.4 * min(t / 0.2, 1.0)
+            joints[2] = 0.0
+            loop.tick()
+    stop = caught.value
+    assert stop.link == "forearm" and stop.surface == "table"
+    assert 0.0 < stop.depth < 1.5e-3  # (it moves about 1 mm a tick)
+    assert 0.25 < arm.t < 0.35
 
 
 def test_the_tool_s_own_link_and_the_pedestal_are_not_collisions():

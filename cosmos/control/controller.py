@@ -89,6 +89,13 @@ JOINT_RATE = 2.5
 RATE_SHARE = 0.95
 
 
+def _doubles(force: Any) -> memoryview | None:
+    """A memoryview of a sensor's reading, if it is three contiguous doubles; else None."""
+    if (isinstance(force, np.ndarray) and force.dtype == np.float64 and force.shape == (3,)
+            and force.flags.c_contiguous):
+        return memoryview(force)  # type: ignore[arg-type]  # (numpy has the buffer protocol)
+    return None
+
 class ComplianceLost(CosmosError):
     """The arm cannot hold the tool on its compliance constraint (it has let the constraint go).
 
@@ -200,6 +207,11 @@ class OperationalSpaceController:
         self.obstacles = ObstacleField()
         self._press = self._ws.press  # the PRESS in effect (ON 0: none)
         self._press_sensed = self._press[_force.SENSED]  # (where the tick reads the sensor)
+        # The sensor's array last given, and memoryviews of it and of the press row's copy:
+        # a memoryview's copy of three doubles is a quarter of numpy's (0.09 us, not 0.34).
+        self._sensor: Any = None
+        self._sensor_view: memoryview | None = None
+        self._sensed_view = memoryview(self._press_sensed)  # type: ignore[arg-type]
         self.press_force = np.zeros(3)  # the contact force it commands, -f d [N] (the trace's)
         self.approach_speed = _force.APPROACH_SPEED  # [m/s] of a PRESS before the touch
         self.clearance = float("nan")
@@ -386,7 +398,13 @@ class OperationalSpaceController:
         if force_sensed is not None:
             self.force_sensed = force_sensed
         if self._press[0] or self._ws.constraint[0]:  # (the tick reads the sensor)
-            self._press_sensed[:] = self.force_sensed
+            sensed = self.force_sensed
+            if sensed is not self._sensor:
+                self._sensor, self._sensor_view = sensed, _doubles(sensed)
+            if self._sensor_view is None:
+                self._press_sensed[:] = sensed
+            else:
+                self._sensed_view[:] = self._sensor_view
         avoiding = bool(self.obstacles.names)
         if avoiding is not self._attracting:  # the goal's pull bounded while obstacles are about
             self._ws.params[_law.A_MAX] = self._attraction if avoiding else 0.0

@@ -8,12 +8,21 @@ from cosmos._compiled import numba
 
 
 @numba.njit(cache=True, nogil=True)
-def saturate(tau, limit, out):
-    """Clip each ``tau[i]`` to ``[-limit[i], limit[i]]`` into ``out``; False if one is NaN/inf."""
+def saturate(tau, torques):
+    """Saturate ``tau`` and add the held contact torque; False if a torque is NaN or infinite.
+
+    ``torques`` (4, n) holds the rows: the limits, the contact torque held over the period
+    (:math:`J_p^T F`), and the outputs: ``tau`` clipped to ``[-limit, limit]`` (what the
+    actuators apply), and that plus the contact torque (what drives the arm). One argument
+    where there would be five (a compiled call costs about 0.1 us an argument).
+    """
     for i in range(tau.size):
         if not math.isfinite(tau[i]):
             return False
-        out[i] = min(max(tau[i], -limit[i]), limit[i])
+        limit = torques[0, i]
+        applied = min(max(tau[i], -limit), limit)
+        torques[2, i] = applied
+        torques[3, i] = applied + torques[1, i]
     return True
 
 
@@ -33,10 +42,11 @@ def friction(dq, viscous, coulomb, velocity_scale, tau_in, out):
 def integrate(state, ddq, dt, max_rate):
     """One semi-implicit Euler step with hard stops at the joint limits.
 
-    ``state`` (4, n) holds the rows ``q``, ``dq`` (updated in place), and the lower and upper
-    joint limits: one argument where there would be four, since a compiled call costs about
-    0.1 us per argument. ``dq += ddq dt; q += dq dt``; a joint that passes a limit is put back
-    on it and its velocity into the limit removed (an inelastic stop).
+    ``state`` (5, n) holds the rows ``q``, ``dq`` (updated in place), the lower and upper
+    joint limits, and ``q`` as it was before the step (written): one argument where there
+    would be five, since a compiled call costs about 0.1 us per argument. ``dq += ddq dt;
+    q += dq dt``; a joint that passes a limit is put back on it and its velocity into the
+    limit removed (an inelastic stop).
 
     Returns:
         False, leaving ``q`` and ``dq`` untouched, if ``ddq`` is not finite or the new rate
@@ -49,6 +59,7 @@ def integrate(state, ddq, dt, max_rate):
             return False
     for i in range(n):
         rate = state[1, i] + ddq[i] * dt
+        state[4, i] = state[0, i]
         angle = state[0, i] + rate * dt
         if angle < state[2, i]:
             angle = state[2, i]

@@ -45,6 +45,7 @@ from cosmos.sim.surfaces import (
 )
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+_COLLIDING = _contact.COLLIDING
 _WORLD = pin.Convention.WORLD  # (the same accelerations as the default, about 6 % faster here)
 
 #: The damping ratio of a surface's normal damper for the tool point's lightest effective mass
@@ -52,8 +53,10 @@ _WORLD = pin.Convention.WORLD  # (the same accelerations as the default, about 6
 CONTACT_DAMPING = 0.5
 #: The friction's regularising velocity :math:`v_{s0}` [m/s] (docs/controller.md).
 CONTACT_SLIP = 1e-3
-#: The fastest the tool point is taken to move [m/s]: the contact's watch looks for surfaces
-#: within this speed times a step and a servo period of it (plus :data:`SKIN_FLOOR`).
+#: The fastest the tool point or a link is taken to move [m/s]: the contact's watch looks for
+#: surfaces within this speed times a step and a servo period of the tool (plus
+#: :data:`SKIN_FLOOR`), and watches the links again no sooner than they could cross their
+#: least clearance at it.
 SKIN_SPEED = 10.0
 SKIN_FLOOR = 5e-3  # [m]
 #: A sensed force above this [N] counts as a contact (the language's CONTACT).
@@ -124,25 +127,31 @@ class Simulator:
         self.friction = bool(friction)
         self.friction_velocity = _checks.positive("friction_velocity", friction_velocity)
         n = self.robot.nv
-        # q, dq and the joint limits as the rows of one array, the integrator's one argument.
-        self._state = np.zeros((4, n))
+        self._commanded: np.ndarray | None = None  # the torque array last checked
+        self._saturate: Any = None  # the saturation compiled for it
+        self._watched = [c for c in self.robot.spec.capsules if c.protected]  # (at most)
+        frames = {name for c in self._watched for name in (c.start, c.end)}
+        self._buffer = _contact.Buffer(n, len(frames), len(self._watched))
+        # q, dq, the joint limits and q before the last integration step as the rows of one
+        # array, the integrator's one argument (and in the contact kernel's buffer).
+        self._state = self._buffer.state
         self.q = self._state[0]
         self.dq = self._state[1]
         self._state[2], self._state[3] = self.robot.lower, self.robot.upper
         self._arrays = (self.model, self.data, self.q, self.dq, self._state)
-        self._commanded: np.ndarray | None = None  # the torque array last checked
-        self._saturate: Any = None  # the saturation compiled for it
-        self.tau = np.zeros(n)
-        self._watched = [c for c in self.robot.spec.capsules if c.protected]  # (at most)
-        frames = {name for c in self._watched for name in (c.start, c.end)}
-        self._buffer = _contact.Buffer(n, len(frames), len(self._watched))
         self._settings = self._buffer.settings
         self.force = self._settings[_contact.PUSH]
+        # The limits, the contact torque held, the command saturated, and that plus the
+        # contact torque: the saturation's one argument beside the command.
+        self._torques = self._buffer.torques
+        self._torques[_contact.LIMIT] = self.robot.torque_limit
+        self.tau = self._torques[_contact.APPLIED]
+        self._drive = self._torques[_contact.TOTAL]
         self._tau_total = np.zeros(n)
-        self._limit = self.robot.torque_limit
         self._viscous = self.robot.viscous_friction
         self._coulomb = np.ascontiguousarray(self.robot.coulomb_friction)
         self.max_rate = _checks.positive("max_rate", max_rate)
+        self._settings[_contact.MAX_RATE] = self.max_rate
         self.t = 0.0
         self.contact_damping = _checks.positive("contact_damping", contact_damping,
                                                 allow_zero=True)
@@ -150,14 +159,12 @@ class Simulator:
         self._surfaces = Surfaces()
         self._surface_names = self._surfaces.names  # (the step's test: a list, kept)
         self._settings[_contact.SLIP] = self.contact_slip
-        self._sensed = self._buffer.out  # the contact kernel's output, as three views
+        self._sensed = self._buffer.out  # the contact kernel's output, as two views
         self.contact_force = self._sensed[0:3]
         self.force_sensed = self._sensed[3:6]
-        self._tau_contact = self._sensed[6:]
-        self._tau_base = np.zeros(n)
-        self._touching = False
         self.collision: LinkCollision | None = None
-        self._sense_kernel: Any = None  # the contact kernel, compiled for its arguments
+        self._sense_kernel: Any = None  # the contact kernels, compiled for their arguments
+        self._advance: Any = None
         self._kernel_args: tuple[Any, ...] | None = None
         self._placements: np.ndarray | None = None  # a view of Pinocchio's data.oMi
         self.set_timing(dt, period)
@@ -166,8 +173,8 @@ class Simulator:
         # Numba loads a compiled kernel from its cache at its first use, milliseconds each:
         # done here rather than during the first servo period (saturate and friction on
         # scratch outputs; the integrator's compiled function taken for the step's own types).
-        _integrate.saturate(self.tau, self._limit, self._tau_total)
-        ddq = pin.aba(self.model, self.data, self.q, self.dq, self.tau, _WORLD)
+        _integrate.saturate(self.tau, self._torques)
+        ddq = self._ddq = pin.aba(self.model, self.data, self.q, self.dq, self.tau, _WORLD)
         self._integrate = specialised(_integrate.integrate, self._state, ddq, self.dt,
                                       self.max_rate)  # (always given these types)
         if self.friction:
@@ -184,8 +191,12 @@ class Simulator:
                 "period", f"a whole number of integration steps dt = {dt:g} s", f"{period:g} s")
         self.dt, self.period = dt, period
         self._substeps = range(substeps)
+        self._substeps_before_last = range(substeps - 1)
         self._settings[_contact.SKIN] = SKIN_FLOOR + SKIN_SPEED * (dt + period)
         self._settings[_contact.PERIOD] = period
+        self._settings[_contact.REACH] = SKIN_SPEED * period
+        self._settings[_contact.DT] = dt
+        self._settings[_contact.WATCH] = 0.0
 
     @property
     def substeps(self) -> int:
@@ -338,48 +349,47 @@ class Simulator:
         return float(1.0 / np.linalg.eigvalsh(inverse)[-1])
 
     def _arguments(self) -> tuple[Any, ...]:
-        """The contact kernel's arguments but the last (built again for a new surface)."""
+        """The contact kernel's arguments (built again for a new surface)."""
         if self._placements is None:
             self._placements = joint_placements(self.data, self.model.njoints)
         self._settings[_contact.COUNT] = self._surfaces.count
-        args = (self._surfaces.rows, self._placements, self.data.J, self._state,
-                self._buffer.buffer)
+        args = (self._surfaces.rows, self._placements, self.data.J, self._buffer.buffer)
         if self._sense_kernel is None:
-            self._sense_kernel = specialised(_contact.sense, *args, True)
+            self._sense_kernel = specialised(_contact.sense, *args)
+            self._advance = specialised(_contact.advance, self._ddq, *args)
         return args
 
     def _resense(self) -> None:
-        """The contact at the state as it is now (after a reset, a new tool or surface)."""
-        self._touching = False
+        """The contact at the state as it is now (after a reset, a new tool or surface).
+
+        The kinematics at the state (as a step's last integration step leaves them, at the
+        angles it started from: here the state's own).
+        """
         self._sensed[:] = 0.0
+        self._torques[_contact.CONTACT] = 0.0
         self._surfaces.rows[:, _contact.FORCE] = 0.0
+        self._settings[_contact.WATCH] = 0.0
         self.force_sensed[:] = self.force
         self.collision = None
         self._kernel_args = None
         if self._surface_names:
-            pin.forwardKinematics(self.model, self.data, self.q)
+            pin.computeJointJacobians(self.model, self.data, self.q)
+            self._state[4] = self.q
             self._sense()
 
-    def _sense(self) -> None:
-        """The contact at the end of a step: the watch, then the tool's force when near.
+    def _sense(self, found: int | None = None) -> None:
+        """The contact at the end of a step: the watch, and the tool's force when near.
 
-        The watch (:func:`_contact.sense`) reads the joints' placements of the last
-        integration step; only when the tool point is within the skin of a surface, or was
-        touching one, are the kinematics computed at the state and the force evaluated.
+        :func:`_contact.sense` reads the kinematics the articulated-body algorithm left in
+        ``data`` (the last integration step's, at the angles it started from) and carries the
+        tool point to the state: no kinematics are computed for it. ``found``: what
+        :func:`_contact.advance` returned, which sensed already.
         """
-        args = self._kernel_args
-        if args is None:
-            args = self._kernel_args = self._arguments()
-        kernel = self._sense_kernel
-        if self._touching:
-            pin.computeJointJacobians(self.model, self.data, self.q)
-            found = kernel(*args, True)
-        else:
-            found = kernel(*args, False)
-            if found & _contact.NEAR:
-                pin.computeJointJacobians(self.model, self.data, self.q)
-                found = kernel(*args, True)
-        self._touching = bool(found & _contact.TOUCHING)
+        if found is None:
+            args = self._kernel_args
+            if args is None:
+                args = self._kernel_args = self._arguments()
+            found = self._sense_kernel(*args)
         if found & _contact.COLLIDING:
             depth, link, surface = self._scratch[int(self._settings[_contact.FRAMES]) + 2, 0:3]
             self.collision = LinkCollision(self._link_names[int(link)],
@@ -395,53 +405,59 @@ class Simulator:
                 above ``max_rate``); the message gives the time and the state, and the arm is
                 left in the last finite state.
         """
-        applied = self.tau
         if tau is not self._commanded:  # (the servo loop gives the same array every tick)
             self._take_command(tau)
-        if not self._saturate(tau, self._limit, applied):
+        if not self._saturate(tau, self._torques):  # (self.tau; the drive: + J_p^T F contact)
             raise SimulationError(f"the torque command is not finite at t = {self.t:.4f} s: "
                                   f"{np.asarray(tau).tolist()} N m")
-        if self._pushing or self.friction or self._touching:
+        if self._pushing or self.friction:
             self._step_with_forces()
-        else:  # (the servo loop's usual case, kept to the two calls per integration step)
-            model, data, q, dq, state = self._arrays
-            dt, max_rate, integrate, aba = self.dt, self.max_rate, self._integrate, pin.aba
+            self.t += self.period
+            if self._surface_names:
+                self._sense()
+            return
+        # The servo loop's usual case, kept to the two calls per integration step; with
+        # surfaces, the last step's second is the step and the contact's sensing in one.
+        model, data, q, dq, state = self._arrays
+        dt, max_rate, integrate, aba = self.dt, self.max_rate, self._integrate, pin.aba
+        drive = self._drive
+        if not self._surface_names:
             for _ in self._substeps:
-                if not integrate(state, aba(model, data, q, dq, applied, _WORLD), dt, max_rate):
-                    self._blown_up(applied)
+                if not integrate(state, aba(model, data, q, dq, drive, _WORLD), dt, max_rate):
+                    self._blown_up(drive)
+            self.t += self.period
+            return
+        for _ in self._substeps_before_last:
+            if not integrate(state, aba(model, data, q, dq, drive, _WORLD), dt, max_rate):
+                self._blown_up(drive)
+        # (the arguments are built by the surface's _resense; BLOWN_UP has every bit set)
+        found = self._advance(aba(model, data, q, dq, drive, _WORLD), *self._kernel_args)  # type: ignore[misc]
+        if found & _COLLIDING:
+            if found == _contact.BLOWN_UP:
+                self._blown_up(drive)
+            self._sense(found)
+        elif self.collision is not None:
+            self.collision = None
         self.t += self.period
-        if self._surface_names:
-            self._sense()
 
     def _take_command(self, tau: np.ndarray) -> None:
         """Check a torque array given for the first time, and compile the saturation for it."""
         if not isinstance(tau, np.ndarray) or tau.shape != self.tau.shape:
             shape = tau.shape if isinstance(tau, np.ndarray) else type(tau).__name__
             raise ArgumentError("tau", f"a vector of {self.tau.size} torques", f"shape {shape}")
-        self._saturate = specialised(_integrate.saturate, tau, self._limit, self.tau)
+        self._saturate = specialised(_integrate.saturate, tau, self._torques)
         self._commanded = tau
 
     def _step_with_forces(self) -> None:
-        """One servo period with a contact, a PUSH or friction added to the saturated torque.
+        """One servo period with a PUSH or friction added to the saturated torque.
 
-        The contact's torque is held over the period; a PUSH's goes through the Jacobian of
-        each integration step's state.
+        The contact's torque (in the drive) is held over the period; a PUSH's goes through the
+        Jacobian of each integration step's state.
         """
         model, data, q, dq, state = self._arrays
-        base = self._tau_base
-        if self._touching:
-            np.add(self.tau, self._tau_contact, out=base)  # + J_p^T F_contact
-        else:
-            base[:] = self.tau
-        if not (self._pushing or self.friction):  # (contact only)
-            for _ in self._substeps:
-                if not self._integrate(state, pin.aba(model, data, q, dq, base, _WORLD),
-                                       self.dt, self.max_rate):
-                    self._blown_up(base)
-            return
         applied = self._tau_total
         for _ in self._substeps:
-            applied[:] = base
+            applied[:] = self._drive
             if self._pushing:
                 J = pin.computeFrameJacobian(model, data, q, self.robot.tool_frame, _LWA)
                 applied += J[:3].T @ self.force  # + J^T F_ext, eq. (4)
