@@ -37,7 +37,10 @@ TOKEN = re.compile(r"\w+|\s+|.", re.S)
 PIECES = ["REPEAT 1e9\n", "REPEAT 3\n", "END\n", "DEFINE q\n", "q\n", "HERE", "(", ")",
           ",", "-", "MM", "S", "N", "DEG", "MOVE BY (0, 0, -50)\n", "WAIT 1e9\n",
           "SPEED 1e-320\n", "TOOL (0, 0, 1e300)\n", "PUSH (499, 0, 0) N FOR 0.2 S\n",
-          "COMPLY ON SPHERE CENTER HERE RADIUS 1e200\n", "\u212a", "\u017f", "\x00"]
+          "COMPLY ON SPHERE CENTER HERE RADIUS 1e200\n", "\u212a", "\u017f", "\x00",
+          "SURFACE t PLANE THROUGH HERE NORMAL (0, 0, 1)\n", "PRESS 1e9 N ALONG (0, 0, -1)\n",
+          " UNTIL CONTACT", " UNTIL FORCE > 1e308 N", "STIFFNESS 1e-300 N/MM", "FRICTION 1e9",
+          "FORGET t\n", "FORCE", "CONTACT", "STIFF\n"]
 
 #: Servo ticks a fuzzed run may take (1.5 s of simulated time at 1000 Hz).
 TICKS = 1500
