@@ -1,11 +1,13 @@
 """Start-up benchmark: `cosmos run` and `cosmos check` of a short program, each beside a baseline.
 
-Each round starts five fresh processes, in turn:
+Each round starts six fresh processes, in turn:
   python -c "import pinocchio"      the baseline of `cosmos run` (its heaviest library)
   cosmos run bench/programs/short.cos     (two lines: a 0.2 s move and a PRINT)
   python -c "import lark"           the baseline of `cosmos check` (its parser library)
   cosmos check bench/programs/short.cos
   python -c "pass"                  Python's own start, for reference
+  python -c FLOOR                   Pinocchio, numba and one cached kernel: the least a run
+                                    can start in while its kernels are numba's
 and the ratio of each command to its baseline is taken in the round (a slow minute slows both
 sides of a pair alike). Printed: the median wall time of each command, the median of the
 rounds' ratios with their range, and the targets (run <= 2.5 x, check <= 2 x); then the same
@@ -34,6 +36,10 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 SHORT = HERE / "programs" / "short.cos"
 TARGETS = {"run": 2.5, "check": 2.0}
+#: What no `cosmos run` can start in less than, its kernels being numba's: Pinocchio, numba
+#: and one of COSMOS's kernels loaded from numba's cache (numba's import and LLVM's start).
+FLOOR = ("import numpy as np, pinocchio; from cosmos.sim._integrate import saturate; "
+         "saturate(np.zeros(3), np.zeros((4, 3)))")
 
 
 def cosmos_command() -> list[str]:
@@ -80,6 +86,7 @@ def main(argv: list[str] | None = None) -> int:
         "import lark": [sys.executable, "-c", "import lark"],
         "check": [*cosmos, "check", str(SHORT)],
         "python": [sys.executable, "-c", "pass"],
+        "floor": [sys.executable, "-c", FLOOR],
     }
     pairs = {"run": "import pinocchio", "check": "import lark"}
     timed(commands["run"])  # the kernels into numba's cache, the files into the OS's
@@ -97,6 +104,12 @@ def main(argv: list[str] | None = None) -> int:
           f"process each, medians of {rounds} interleaved rounds")
     report("(a) wall time", walls, pairs)
     report("(b) processor time (user + system)", cpus, pairs)
+    for label, times in (("wall", walls), ("processor", cpus)):
+        ratios = [a / b for a, b in zip(times["floor"], times["import pinocchio"], strict=True)]
+        print(f"  the floor of a run ({label}): import pinocchio and numba, one kernel of "
+              f"COSMOS from numba's cache: {statistics.median(times['floor']):.3f} s, "
+              f"{statistics.median(ratios):.2f} x import pinocchio "
+              f"({min(ratios):.2f}-{max(ratios):.2f})")
 
     if args.first_compile:
         with tempfile.TemporaryDirectory() as cache:
