@@ -6,8 +6,8 @@ Each round starts six fresh processes, in turn:
   python -c "import lark"           the baseline of `cosmos check` (its parser library)
   cosmos check bench/programs/short.cos
   python -c "pass"                  Python's own start, for reference
-  python -c FLOOR                   Pinocchio, numba and one cached kernel: the least a run
-                                    can start in while its kernels are numba's
+  python -c "import pinocchio, numba"   less than any run can start in while its
+                                    kernels are numba's (a bound under the target's reach)
 and the ratio of each command to its baseline is taken in the round (a slow minute slows both
 sides of a pair alike). Printed: the median wall time of each command, the median of the
 rounds' ratios with their range, and the targets (run <= 2.5 x, check <= 2 x); then the same
@@ -36,10 +36,9 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 SHORT = HERE / "programs" / "short.cos"
 TARGETS = {"run": 2.5, "check": 2.0}
-#: What no `cosmos run` can start in less than, its kernels being numba's: Pinocchio, numba
-#: and one of COSMOS's kernels loaded from numba's cache (numba's import and LLVM's start).
-FLOOR = ("import numpy as np, pinocchio; from cosmos.sim._integrate import saturate; "
-         "saturate(np.zeros(3), np.zeros((4, 3)))")
+#: Less than what any `cosmos run` can start in, its kernels being numba's: Pinocchio's and
+#: numba's imports alone (a run also starts LLVM and loads its kernels from numba's cache).
+FLOOR = "import pinocchio, numba"
 
 
 def cosmos_command() -> list[str]:
@@ -86,9 +85,9 @@ def main(argv: list[str] | None = None) -> int:
         "import lark": [sys.executable, "-c", "import lark"],
         "check": [*cosmos, "check", str(SHORT)],
         "python": [sys.executable, "-c", "pass"],
-        "floor": [sys.executable, "-c", FLOOR],
     }
     pairs = {"run": "import pinocchio", "check": "import lark"}
+    commands["floor"] = [sys.executable, "-c", FLOOR]
     timed(commands["run"])  # the kernels into numba's cache, the files into the OS's
     walls: dict[str, list[float]] = {name: [] for name in commands}
     cpus: dict[str, list[float]] = {name: [] for name in commands}
@@ -106,8 +105,8 @@ def main(argv: list[str] | None = None) -> int:
     report("(b) processor time (user + system)", cpus, pairs)
     for label, times in (("wall", walls), ("processor", cpus)):
         ratios = [a / b for a, b in zip(times["floor"], times["import pinocchio"], strict=True)]
-        print(f"  the floor of a run ({label}): import pinocchio and numba, one kernel of "
-              f"COSMOS from numba's cache: {statistics.median(times['floor']):.3f} s, "
+        print(f"  under any run ({label}): python -c {FLOOR!r}: "
+              f"{statistics.median(times['floor']):.3f} s, "
               f"{statistics.median(ratios):.2f} x import pinocchio "
               f"({min(ratios):.2f}-{max(ratios):.2f})")
 
