@@ -93,8 +93,21 @@ def build_parser() -> argparse.ArgumentParser:
                      help="the fitted table or polynomials (default: those `cosmos eedp fit` "
                      "writes, in ~/.cache/cosmos)")
 
-    check = commands.add_parser("check", help="parse and compile a program; report every error")
+    check = commands.add_parser("check", help="parse and compile a program; report every error"
+                                "; with --simulate, run it headless and report its margins")
     check.add_argument("program", help="the program file, or - for standard input")
+    check.add_argument("--simulate", action="store_true",
+                       help="run the program headless (as cosmos run) and print its margins "
+                       "per line: torques, joint limits, clearances, contact, singularity, "
+                       "tracking; exit 1 if a statement fails or a margin is outside its "
+                       "threshold")
+    check.add_argument("--json", action="store_true",
+                       help="with --simulate, print the report as JSON")
+    check.add_argument("--servo-rate", metavar="HZ", type=_rate, default=1000.0,
+                       help="with --simulate, the servo rate [Hz] (default 1000)")
+    for option, metavar, words in _THRESHOLDS:
+        check.add_argument(option, metavar=metavar, type=_number(option), default=None,
+                           help=f"with --simulate, {words}")
 
     repl = commands.add_parser("repl", help="type statements: the arm runs them as they come")
     repl.add_argument("--view", action="store_true", help="show the arm in a web 3D view")
@@ -133,6 +146,39 @@ def build_parser() -> argparse.ArgumentParser:
                         help="held-out configurations for the errors (default 1000)")
     report.add_argument("--quick", action="store_true", help="leave out the closed loop")
     return parser
+
+
+#: The thresholds of check --simulate: option, metavar, help (the defaults are those of
+#: cosmos.verify.Thresholds, which is not imported here: a plain check does not load it).
+_THRESHOLDS = (
+    ("--max-torque", "SHARE", "the most torque of a joint, as a share of its limit "
+     "(default 0.9)"),
+    ("--min-clearance", "M", "the least clearance between the links and an obstacle [m] "
+     "(default 0.01)"),
+    ("--min-joint-margin", "RAD", "the least distance of a joint to an end of its range [rad] "
+     "(default 0.01)"),
+    ("--max-contact-force", "N", "the most force of a surface on the tool [N] (default 50)"),
+    ("--min-surface-margin", "M", "the least distance of the tool point to a surface it does "
+     "not touch [m] (default 0: not checked)"),
+    ("--min-singular", "M", "the least singular value of the scaled Jacobian S J [m] "
+     "(default 0: not checked)"),
+    ("--max-tracking", "M", "the most distance of the tool point from its set-point [m] "
+     "(default: not checked)"),
+)
+
+
+def _number(option: str):  # noqa: ANN202
+    """An argparse type: a finite number, at least 0."""
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number, got '{text}'") from None
+        if not 0.0 <= value < float("inf"):
+            raise argparse.ArgumentTypeError(f"{option} must be a finite number >= 0, got "
+                                             f"{text}")
+        return value
+    return parse
 
 
 def _count(low: int, high: int):  # noqa: ANN202
@@ -210,11 +256,38 @@ def _check(args: argparse.Namespace, stdin: TextIO, stdout: TextIO, stderr: Text
         from cosmos.lang.compiler import compile_source
 
     source, file = read_program(args.program, stdin)
+    if args.simulate:
+        return _simulate(args, source, file, stdout)
     with _loading():  # (the tree and the plan of a long program: never collected, as loaded)
         plan = compile_source(source, file)
     stdout.write(f"{file}: no errors ({plan.size:,} steps, about "
                  f"{plan.motion_time:.1f} s of motion)\n")
     return OK
+
+
+def _simulate(args: argparse.Namespace, source: str, file: str, stdout: TextIO) -> int:
+    """Check with --simulate: the program's margins per line, as a table or JSON, and a verdict.
+
+    A compile error is reported as a plain check reports it (exit 2), before anything loads.
+    """
+    import json
+
+    with _loading():
+        from cosmos.lang.compiler import compile_source
+
+        plan = compile_source(source, file, args.servo_rate)
+        from cosmos.verify import Thresholds, Verifier, render
+
+        names = [option[2:].replace("-", "_") for option, _, _ in _THRESHOLDS]
+        thresholds = Thresholds(**{name: getattr(args, name) for name in names
+                                   if getattr(args, name) is not None})
+        verifier = Verifier(args.servo_rate)
+    report = verifier.run_plan(plan, file, source.count("\n") + 1, thresholds)
+    if args.json:
+        stdout.write(json.dumps(report.to_json(), indent=1) + "\n")
+    else:
+        stdout.write(render(report))
+    return report.status
 
 
 class _StopRequest:
