@@ -71,7 +71,8 @@ class LineMargins(NamedTuple):
         peak_contact_force: the peak force of the surfaces on the tool [N]; None without a
             surface.
         capped_ticks: the ticks whose task inertia was capped (near a singularity).
-        least_singular: the least singular value of the scaled Jacobian S J [m].
+        least_singular: the least singular value of the scaled Jacobian S J [m], over the
+            ticks of an operational-space task; None for a line of joint moves only.
         peak_tracking: the peak distance of the tool point from its set-point [m].
     """
 
@@ -86,7 +87,7 @@ class LineMargins(NamedTuple):
     least_surface_margin: float | None
     peak_contact_force: float | None
     capped_ticks: int
-    least_singular: float
+    least_singular: float | None
     peak_tracking: float
 
 
@@ -315,7 +316,7 @@ class Verifier:
                 _finite(r[M.CLEARANCE]),
                 _finite(r[M.SURFACE]) if r[M.SURFACE_TICKS] > 0 else None,
                 float(r[M.CONTACT]) if r[M.CONTACT] >= 0.0 else None,
-                int(r[M.CAPPED]), float(r[M.SINGULAR]), float(r[M.TRACKING])))
+                int(r[M.CAPPED]), _finite(r[M.SINGULAR]), float(r[M.TRACKING])))
         return rows
 
 

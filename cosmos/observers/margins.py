@@ -20,22 +20,29 @@ The columns (:data:`COLUMNS`), for the ticks of one line:
   ``cfx..cfz``; -1 while there is no surface);
 - ``capped``: the ticks of an operational-space task whose task inertia was capped (near a
   singularity: :attr:`ExactEEDP.capped`);
-- ``singular``: the least singular value of the scaled Jacobian :math:`S J` [m] (below);
+- ``singular``: the least singular value of the scaled Jacobian :math:`S J` [m] over the
+  ticks of an operational-space task (below; +inf for a line of joint moves only, which
+  servo the joints and do not go through :math:`J`);
 - ``tracking``: the peak distance of the tool point from its position set-point [m], as the
   trace's ``x - xd``.
 
-The singular value: :math:`J` is the tool point's basic Jacobian (6, n) at the tick's state,
-made from the joint Jacobians Pinocchio computed for the tick
-(:func:`cosmos.control._kinematics.point_jacobian`, the tick's own formula), and
-:math:`S = \operatorname{diag}(1, 1, 1, L, L, L)` the scale of the controller's inertia cap
-(:attr:`ExactEEDP.scale`, :math:`L` = 0.1 m), so that every singular value is a length per
-radian [m]: :math:`\sigma_{min}(S J) = 0` at a singular configuration. It is
-:math:`\sqrt{\lambda_{min}(M)}` of :math:`M = (S J)^T S J` (:math:`(S J)(S J)^T` for more
-than six joints), found by inverse iteration on the Cholesky factor of :math:`M`, started
-from the last tick's eigenvector (nudged, so that it keeps a part along every direction) and
-stopped when the Rayleigh quotient changes by less than :data:`SINGULAR_TOLERANCE` of itself
-(at most :data:`SINGULAR_ITERATIONS` a tick): one or two solves of a 6x6 system a tick, where
-the state moves little from one tick to the next. Where the Cholesky factorisation fails
+What a tick reads is in three arrays the servo loop keeps: the controller's workspace (the
+torques as commanded, the limits, the set-point, the tool's Jacobian), the simulator's kernel
+buffer (the angles, the contact force) and the tool point; one call a tick takes them, with
+the line and the clearance, and its own sheet (the table and the iteration's scratch), since
+a compiled call costs about 0.1 us an array argument.
+
+The singular value: :math:`J` is the tool point's basic Jacobian (6, n) that the tick's
+operational-space law used, and :math:`S = \operatorname{diag}(1, 1, 1, L, L, L)` the scale
+of the controller's inertia cap (:attr:`ExactEEDP.scale`, :math:`L` = 0.1 m), so that every
+singular value is a length per radian [m]: :math:`\sigma_{min}(S J) = 0` at a singular
+configuration. It is :math:`\sqrt{\lambda_{min}(M)}` of :math:`M = (S J)^T S J`
+(:math:`(S J)(S J)^T` for more than six joints), found by inverse iteration on the Cholesky
+factor of :math:`M`, started from the last tick's eigenvector (nudged by :data:`NUDGE`
+along a fixed direction, so that it keeps a part along every eigenvector) and stopped when
+the Rayleigh quotient changes by less than :data:`SINGULAR_TOLERANCE` of itself (at most
+:data:`SINGULAR_ITERATIONS` solves a tick): one or two solves of a 6x6 system a tick, the
+state moving little from one tick to the next. Where the Cholesky factorisation fails
 (:math:`M` singular to rounding) it is 0.
 """
 
@@ -48,7 +55,6 @@ import numpy as np
 
 from cosmos._compiled import numba, specialised
 from cosmos.control import TaskMode, geometry
-from cosmos.control._kinematics import point_jacobian
 from cosmos.control._linalg import cholesky, cholesky_solve_vector
 
 if TYPE_CHECKING:
@@ -69,13 +75,15 @@ SINGULAR_ITERATIONS = 8
 #: The nudge added to the last tick's eigenvector before the iteration (relative).
 NUDGE = 1e-4
 
-# The sheet's rows: the limits, the scale, the Jacobian, the iteration's matrices and vectors.
-_TORQUE_LIMIT, _LOWER, _UPPER, _SCALE, _J = 0, 1, 2, 3, 4  # J: 6 rows
-_M = 10  # k rows, then L (k rows), then v, w, the nudge, the normal and the settings
-
-
-def _sheet_rows(k: int) -> int:
-    return _M + 2 * k + 5
+# The sheet's rows: the iteration's vector v, its w and its nudge, where the arrays a tick
+# reads are in the buffers (the settings), then M (k rows) and its Cholesky factor (k rows),
+# a normal's scratch, and the table.
+_V, _W, _NUDGE, _SETTINGS, _M = 0, 1, 2, 3, 4
+# The settings: the joints; where the torques, the position set-point, the lower and upper
+# joint limits, the torque limits, J (and its rows' stride) and the scale are in the flat
+# workspace; where the angles and the contact force are in the simulator's buffer.
+(_N, _TAU, _TARGET, _LOWER, _UPPER, _LIMIT, _J, _J_STRIDE, _SCALE, _Q, _CONTACT,
+ _SETTINGS_SIZE) = range(12)
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -133,27 +141,50 @@ def _least_singular(J, scale, n, k, M, L, v, w, nudge):
 
 
 @numba.njit(cache=True, nogil=True)
-def _collect(table, line, weight, clearance, capped, surfaces, count, support, q, tau, position,
-             target, contact, joint_jacobians, sheet):
-    """Fold one tick into row ``line`` of ``table`` (:data:`COLUMNS`).
+def _collect(sheet, workspace, simulator, position, surfaces, line, weight, clearance, task,
+             count):
+    """Fold one tick into the row of program ``line`` in ``sheet``'s table (:data:`COLUMNS`).
 
-    ``weight`` 1 counts the tick (0: an observation of the state that is not a tick, the
-    run's last); ``capped`` 1 if the tick's task inertia was capped; ``surfaces`` the
-    simulator's surface rows, the first ``count`` in use; ``support`` the joint (from 0) that
-    carries the tool; ``sheet`` the observer's limits, scale and scratch (:class:`Margins`).
+    Args:
+        sheet: the observer's (:class:`Margins`): the inverse iteration's scratch, where the
+            arrays read lie in the two buffers, then the table, a row per line from 0.
+        workspace: the controller's workspace buffer (:class:`cosmos.control._law.Workspace`),
+            flat: the torques (as commanded), the torque and joint limits, the position
+            set-point, the scale and the tool's Jacobian (the tick's, for an
+            operational-space task).
+        simulator: the simulator's kernel buffer (:class:`cosmos.sim._contact.Buffer`): the
+            angles, the surfaces' force on the tool.
+        position: the tool point (3,) [m] at the tick's state.
+        surfaces: the simulator's surface rows.
+        line: the program line (row ``line`` of the table).
+        weight: 1 to count the tick; 0 for an observation of the state that is not a tick
+            (the run's last).
+        clearance: the controller's least clearance to the obstacles [m] (NaN: none).
+        task: 0 a joint-space tick, 1 an operational-space one, 2 one whose inertia was capped.
+        count: how many of the surface rows are in use (the first).
+
+    Returns:
+        0, or -1 if the table has no row ``line`` (nothing was folded).
     """
-    n = q.size
+    where = sheet[_SETTINGS]
+    n = int(where[_N])
     k = min(n, 6)
-    row = table[line]
+    at = _M + 2 * k + 1  # the table's first row
+    if at + line >= sheet.shape[0]:
+        return -1
+    tau, target = int(where[_TAU]), int(where[_TARGET])
+    lower, upper, limit = int(where[_LOWER]), int(where[_UPPER]), int(where[_LIMIT])
+    q, contact = int(where[_Q]), int(where[_CONTACT])
+    row = sheet[at + line]
     row[TICKS] += weight
-    limit, lower, upper = sheet[_TORQUE_LIMIT], sheet[_LOWER], sheet[_UPPER]
     for i in range(n):
-        applied = min(abs(tau[i]), limit[i])
-        share = applied / limit[i] if limit[i] < np.inf else 0.0
+        most = workspace[limit + i]
+        share = min(abs(workspace[tau + i]), most) / most if most < np.inf else 0.0
         if share > row[TORQUE]:
             row[TORQUE] = share
             row[TORQUE_JOINT] = i + 1
-        margin = min(q[i] - lower[i], upper[i] - q[i])
+        angle = simulator[q + i]
+        margin = min(angle - workspace[lower + i], workspace[upper + i] - angle)
         if margin < row[JOINT_MARGIN]:
             row[JOINT_MARGIN] = margin
             row[JOINT_MARGIN_JOINT] = i + 1
@@ -161,109 +192,154 @@ def _collect(table, line, weight, clearance, capped, surfaces, count, support, q
         row[CLEARANCE] = clearance
     if count > 0:
         row[SURFACE_TICKS] += weight
-        force = math.sqrt(contact[0] ** 2 + contact[1] ** 2 + contact[2] ** 2)
+        force = math.sqrt(simulator[contact] ** 2 + simulator[contact + 1] ** 2
+                          + simulator[contact + 2] ** 2)
         if force > row[CONTACT]:
             row[CONTACT] = force
-        normal = sheet[_M + 2 * k + 3, 0:3]
+        normal = sheet[_M + 2 * k, 0:3]
         nearest = np.inf
         for s in range(count):
             nearest = min(nearest, geometry.distance(surfaces[s], position, normal))
         if 0.0 < nearest < row[SURFACE]:
             row[SURFACE] = nearest
-    row[CAPPED] += capped * weight
-    off = math.sqrt((position[0] - target[0]) ** 2 + (position[1] - target[1]) ** 2
-                    + (position[2] - target[2]) ** 2)
+    off = math.sqrt((position[0] - workspace[target]) ** 2
+                    + (position[1] - workspace[target + 1]) ** 2
+                    + (position[2] - workspace[target + 2]) ** 2)
     if off > row[TRACKING]:
         row[TRACKING] = off
-    J = sheet[_J:_J + 6, 0:n]
-    point_jacobian(joint_jacobians, position, support, J)
-    sigma = _least_singular(J, sheet[_SCALE], n, k, sheet[_M:_M + k, 0:k],
-                            sheet[_M + k:_M + 2 * k, 0:k], sheet[_M + 2 * k, 0:k],
-                            sheet[_M + 2 * k + 1, 0:k], sheet[_M + 2 * k + 2, 0:k])
+    if task == 0:
+        return 0  # (a joint-space tick: neither J nor the task inertia was used)
+    if task == 2:
+        row[CAPPED] += weight
+    j, stride, scale = int(where[_J]), int(where[_J_STRIDE]), int(where[_SCALE])
+    J = workspace[j:j + 6 * stride].reshape((6, stride))
+    sigma = _least_singular(J, workspace[scale:scale + 6], n, k, sheet[_M:_M + k, 0:k],
+                            sheet[_M + k:_M + 2 * k, 0:k], sheet[_V, 0:k], sheet[_W, 0:k],
+                            sheet[_NUDGE, 0:k])
     if sigma < row[SINGULAR]:
         row[SINGULAR] = sigma
+    return 0
 
 
 _JOINT = TaskMode.JOINT
 
 
+def _offset(array: np.ndarray, buffer: np.ndarray) -> int:
+    """Where ``array``'s first element is in ``buffer`` (flat, C order), in elements.
+
+    Raises:
+        ValueError: ``array`` is not a view of ``buffer`` with rows of its own width.
+    """
+    start = (array.__array_interface__["data"][0]
+             - buffer.__array_interface__["data"][0]) // buffer.itemsize
+    if not (np.shares_memory(array, buffer) and 0 <= start < buffer.size
+            and array.dtype == buffer.dtype and array.strides[-1] == buffer.itemsize):
+        raise ValueError("not a view of the buffer")
+    return int(start)
+
+
 class Margins:
     """An observer that keeps the margins of each program line (the module's table).
+
+    It watches a simulated arm (:class:`cosmos.sim.Simulator`) and an
+    :class:`cosmos.control.OperationalSpaceController`: it reads their buffers.
 
     Args:
         lines: the highest line number expected (the table grows if a higher one comes).
 
     Attributes:
-        table: (lines + 1, len(COLUMNS)), row ``l`` for program line ``l`` (0: no line).
+        table: (lines + 1, len(COLUMNS)), row ``l`` for program line ``l`` (0: no line); a
+            view of the observer's sheet.
     """
 
     def __init__(self, lines: int = 1) -> None:
-        self.table = np.tile(EMPTY, (max(lines, 1) + 1, 1))
-        self._sheet: np.ndarray | None = None
-        self._arrays: tuple[Any, ...] | None = None  # what on_tick reads, gathered once
+        self._sheet = np.zeros((0, len(COLUMNS)))
+        self.table = self._sheet
+        self._n = 0
+        self._lines = max(lines, 1)
+        self._controller: Any = None  # the controller whose buffers are bound
+        self._arrays: tuple[Any, ...] = ()  # the workspace and simulator buffers (flat), x
+        self._eedp: Any = None
         self._kernel: Any = None
-        self._surfaces: Any = None  # the simulator's table of surfaces (None: an arm without)
-        self._support = 0
+        self._surfaces: Any = _NO_SURFACES  # the simulator's table of surfaces
 
     def start(self, lines: int) -> None:
         """Empty the table for a new run of a program of ``lines`` lines."""
-        if self.table.shape[0] < lines + 1:
-            self.table = np.tile(EMPTY, (lines + 1, 1))
-        else:
-            self.table[:] = EMPTY
-        if self._sheet is not None:
-            self._start_vector(self._sheet)
+        self._lines = max(lines, 1)
+        if self._n:
+            self._allocate(self._n)
+            self._controller = None  # (bound again at the first tick: the sheet is new)
+
+    def _allocate(self, n: int) -> None:
+        """A sheet for ``n`` joints and the table's lines; the iteration started afresh."""
+        k = min(n, 6)
+        at = _M + 2 * k + 1
+        shape = (at + self._lines + 1, max(len(COLUMNS), n, 6, _SETTINGS_SIZE))
+        if self._sheet.shape != shape:
+            self._sheet = np.zeros(shape)
+        sheet = self._sheet
+        sheet[:at] = 0.0
+        nudge = 1.0 / np.arange(1.0, k + 1.0)  # (no direction of M is orthogonal to all ticks')
+        sheet[_NUDGE, :k] = nudge / np.linalg.norm(nudge)
+        sheet[_V, :k] = 1.0 / math.sqrt(k)  # the first vector: every direction alike
+        sheet[at:, :len(COLUMNS)] = EMPTY
+        self.table = sheet[at:, :len(COLUMNS)]
+        self._n = n
 
     def _bind(self, loop: ServoLoop) -> None:
-        """Gather the arrays a tick reads (they live as long as the loop) and the sheet."""
+        """Find where the arrays a tick reads lie in the two buffers; take the kernel."""
         controller, arm = loop.controller, loop.arm
-        eedp = controller.eedp
-        n = arm.q.size
-        k = min(n, 6)
-        if self._sheet is None or self._sheet.shape != (_sheet_rows(k), max(n, 6)):
-            sheet = self._sheet = np.zeros((_sheet_rows(k), max(n, 6)))
-            self._start_vector(sheet)
-        sheet = self._sheet
-        limit = np.asarray(controller.robot.torque_limit, dtype=float)
-        sheet[_TORQUE_LIMIT, :n] = np.where(np.isfinite(limit) & (limit > 0.0), limit, np.inf)
-        sheet[_LOWER, :n], sheet[_UPPER, :n] = controller.robot.lower, controller.robot.upper
-        sheet[_SCALE, :6] = eedp.scale
-        nudge = 1.0 / np.arange(1.0, k + 1.0)  # (no direction of M is orthogonal to all ticks')
-        sheet[_M + 2 * k + 2, :k] = nudge / np.linalg.norm(nudge)
-        # The simulator's surfaces (a real arm has none): their rows and names are public
-        # attributes of its table, which is made once with the simulator.
-        self._surfaces = getattr(arm, "_surfaces", None)
-        self._support = int(eedp.support)
-        self._arrays = (arm.q, controller.tau, eedp.position, controller.target,
-                        arm.contact_force, eedp.data.J, sheet)
-        rows = self._surfaces.rows if self._surfaces is not None else np.zeros((1, 1))
-        self._kernel = specialised(_collect, self.table, 0, 1.0, 0.0, 0.0, rows, 0, 0,
-                                   *self._arrays)
-
-    def _start_vector(self, sheet: np.ndarray) -> None:
-        """The inverse iteration's first vector: every direction alike."""
-        k = (sheet.shape[0] - _M - 5) // 2
-        sheet[_M + 2 * k, :k] = 1.0 / math.sqrt(k)
+        if arm.q.size != self._n or self._sheet.shape[0] == 0:
+            self._allocate(arm.q.size)
+        # What a tick reads, but the tool point, is in the controller's workspace and the
+        # simulator's kernel buffer, which live as long as they do (found once, here); the
+        # simulator's table of surfaces (rows and names: public attributes of it) is made
+        # once with it.
+        workspace = controller._ws.buffer.reshape(-1)
+        simulator = arm._buffer.buffer  # type: ignore[attr-defined]
+        where = self._sheet[_SETTINGS]
+        where[_N] = arm.q.size
+        where[_TAU] = _offset(controller.tau, workspace)
+        where[_TARGET] = _offset(controller.target, workspace)
+        where[_LOWER] = _offset(controller._ws.limits[0], workspace)
+        where[_UPPER] = _offset(controller._ws.limits[1], workspace)
+        where[_LIMIT] = _offset(controller.torque_limit, workspace)
+        J = controller._ws.J
+        where[_J] = _offset(J, workspace)
+        where[_J_STRIDE] = J.strides[0] // J.itemsize
+        where[_SCALE] = _offset(controller.eedp.scale, workspace)
+        where[_Q] = _offset(arm.q, simulator)
+        where[_CONTACT] = _offset(arm.contact_force, simulator)
+        self._arrays = (workspace, simulator, controller.eedp.position)
+        self._eedp = controller.eedp
+        self._surfaces = getattr(arm, "_surfaces", _NO_SURFACES)
+        self._kernel = specialised(_collect, self._sheet, *self._arrays, _NO_SURFACES.rows, 0,
+                                   1.0, 0.0, 0, 0)
+        self._controller = controller
 
     def on_tick(self, loop: ServoLoop, weight: float = 1.0) -> None:
         """Fold the tick into its line's row (``weight`` 0: the state observed, not counted)."""
-        arrays = self._arrays
-        if arrays is None or arrays[0] is not loop.arm.q or arrays[1] is not loop.controller.tau:
-            self._bind(loop)
-            arrays = self._arrays
-        line = loop.line
-        if line >= self.table.shape[0]:
-            grown = np.tile(EMPTY, (2 * line + 1, 1))
-            grown[:self.table.shape[0]] = self.table
-            self.table = grown
         controller = loop.controller
+        if controller is not self._controller:
+            self._bind(loop)
+        workspace, simulator, position = self._arrays
         surfaces = self._surfaces
-        if surfaces is None:
-            rows, count = self._no_rows, 0
-        else:
-            rows, count = surfaces.rows, len(surfaces.names)
-        capped = 1.0 if controller.eedp.capped and loop.mode is not _JOINT else 0.0
-        self._kernel(self.table, line, weight, controller.clearance, capped, rows, count,
-                     self._support, *arrays)  # type: ignore[misc]
+        task = 0 if loop.mode is _JOINT else 2 if self._eedp.capped else 1
+        if self._kernel(self._sheet, workspace, simulator, position, surfaces.rows, loop.line,
+                        weight, controller.clearance, task, len(surfaces.names)) < 0:
+            self._lines = 2 * loop.line  # (a line past the table: it grows, and goes on)
+            table = self.table.copy()
+            self._allocate(self._n)
+            self.table[:table.shape[0]] = table
+            self._bind(loop)
+            self.on_tick(loop, weight)
 
-    _no_rows = np.zeros((1, 1))
+
+class _NoSurfaces:
+    """The surfaces of an arm without any (as the simulator's table of none)."""
+
+    rows = np.zeros((1, 1))
+    names: list[str] = []
+
+
+_NO_SURFACES = _NoSurfaces()
