@@ -255,6 +255,12 @@ def _check(args: argparse.Namespace, stdin: TextIO, stdout: TextIO, stderr: Text
     with _loading():
         from cosmos.lang.compiler import compile_source
 
+    given = [option for option, _, _ in _THRESHOLDS
+             if getattr(args, option[2:].replace("-", "_")) is not None]
+    given += ["--json"] if args.json else []
+    given += ["--servo-rate"] if args.servo_rate != 1000.0 else []
+    if given and not args.simulate:
+        raise CosmosError(f"{given[0]} is an option of check --simulate (give --simulate too)")
     source, file = read_program(args.program, stdin)
     if args.simulate:
         return _simulate(args, source, file, stdout)
