@@ -107,14 +107,19 @@ class Violation(NamedTuple):
     value: float
     threshold: str
     limit: float
+    joint: int | None = None
 
     def words(self) -> str:
-        """The violation in a sentence: which margin, its value, the threshold."""
-        unit, scale = _UNITS[self.margin]
+        """The violation in a sentence: which margin, its value, the threshold (SI units)."""
+        unit = _UNITS[self.margin]
         side = "over" if self.threshold.startswith("max") else "under"
         option = "--" + self.threshold.replace("_", "-")
-        return (f"{_LABELS[self.margin]} {self.value * scale:.4g}{unit} is {side} {option} "
-                f"{self.limit * scale:.4g}{unit}")
+        value = f"{self.value:.4g}{unit}"
+        if self.margin == "peak_torque":
+            value = f"{self.value:.4g} of joint {self.joint}'s limit"
+        elif self.joint is not None:
+            value += f" (joint {self.joint})"
+        return f"{_LABELS[self.margin]} {value} is {side} {option} {self.limit:g}{unit}"
 
 
 #: Which margin each threshold holds, and whether the margin is a peak (over is bad).
@@ -123,16 +128,15 @@ _CHECKS = (("peak_torque", "max_torque"), ("least_clearance", "min_clearance"),
            ("peak_contact_force", "max_contact_force"),
            ("least_surface_margin", "min_surface_margin"),
            ("least_singular", "min_singular"), ("peak_tracking", "max_tracking"))
-#: Each margin's unit in words and its factor from SI.
-_UNITS = {"peak_torque": (" of the limit", 1.0), "least_clearance": (" mm", 1e3),
-          "least_joint_margin": (" rad", 1.0), "peak_contact_force": (" N", 1.0),
-          "least_surface_margin": (" mm", 1e3), "least_singular": (" m", 1.0),
-          "peak_tracking": (" mm", 1e3)}
+#: Each margin's unit, as its threshold's option takes it.
+_UNITS = {"peak_torque": "", "least_clearance": " m", "least_joint_margin": " rad",
+          "peak_contact_force": " N", "least_surface_margin": " m", "least_singular": " m",
+          "peak_tracking": " m"}
 _LABELS = {"peak_torque": "peak torque", "least_clearance": "least clearance",
            "least_joint_margin": "least joint-limit margin",
            "peak_contact_force": "peak contact force",
            "least_surface_margin": "least surface margin",
-           "least_singular": "least singular value of J", "peak_tracking": "peak tracking error"}
+           "least_singular": "least singular value of S J", "peak_tracking": "peak tracking error"}
 #: The margins of :meth:`Report.margins` that are peaks (the others are leasts).
 _PEAKS = ("peak_torque", "peak_contact_force", "peak_tracking")
 
@@ -218,7 +222,8 @@ def violations(lines: list[LineMargins], thresholds: Thresholds) -> list[Violati
             if value is None or limit is None:
                 continue
             if value > limit if threshold.startswith("max") else value < limit:
-                found.append(Violation(row.line, margin, value, threshold, limit))
+                joint = getattr(row, f"{margin}_joint", None)
+                found.append(Violation(row.line, margin, value, threshold, limit, joint))
     return found
 
 
@@ -296,7 +301,7 @@ class Verifier:
             status, line = FAILED, found[0].line
             reason = found[0].words()
         return Report(file, status, line, reason, None, rows, found, thresholds,
-                      self.servo_rate, loop.t)
+                      self.servo_rate, round(loop.t, 9))
 
     def _rows(self) -> list[LineMargins]:
         """The margins table's rows of the lines that ran."""

@@ -171,7 +171,7 @@ def test_least_singular_value_of_SJ_agrees_with_numpy_on_the_trace(tmp_path: Pat
         assert rows[line].capped_ticks > 0  # (near q5 = 0 the inertia was capped)
     assert rows[11].least_singular is None  # (a joint move: J is not used)
     assert rows[11].capped_ticks == 0
-    # Away from the singularity (tour.cos's moves, the wrist bent), the same to 1e-6 m.
+    # tour.cos's Cartesian moves keep the wrist bent: far from a singularity.
     tour = verifier.run((PROGRAMS / "tour.cos").read_text(), "tour.cos")
     assert all(r.least_singular is None or r.least_singular > 0.01 for r in tour.lines[1:])
 
@@ -190,7 +190,7 @@ def test_a_margin_over_its_threshold_exits_1_naming_the_line_and_the_margin() ->
     assert status == 1
     verdict = out.rstrip("\n").rsplit("\n", 1)[1]
     assert verdict.startswith("<stdin>:2: failed: least clearance ")
-    assert "is under --min-clearance 50 mm" in verdict
+    assert verdict.endswith(" m is under --min-clearance 0.05 m")
 
 
 def test_a_compile_error_exits_2_as_a_plain_check_does() -> None:
@@ -223,12 +223,6 @@ def test_a_verifier_reports_a_compile_error_without_raising(verifier: Verifier) 
     assert (report.status, report.line, report.column) == (2, 1, 9)
     assert report.reason is not None and "unknown name 'p2'" in report.reason
     assert report.lines == []
-
-
-def test_thresholds_defaults() -> None:
-    assert Thresholds().max_torque == 0.9
-    assert Thresholds().min_clearance == 0.01
-    assert not math.isnan(Thresholds().min_joint_margin)
 
 
 def test_plain_check_loads_no_verification(tmp_path: Path) -> None:
@@ -277,7 +271,7 @@ def test_the_table_and_the_json_give_the_same_figures_and_mark_the_worst() -> No
     ("--max-torque", "0.1", "peak_torque", "peak torque "),
     ("--min-joint-margin", "1.0", "least_joint_margin", "least joint-limit margin "),
     ("--max-tracking", "0.001", "peak_tracking", "peak tracking error "),
-    ("--min-singular", "0.2", "least_singular", "least singular value of J "),
+    ("--min-singular", "0.2", "least_singular", "least singular value of S J "),
 ])
 def test_each_threshold_is_held_at_every_line(option: str, value: str, margin: str,
                                               words: str) -> None:
@@ -300,6 +294,7 @@ def test_the_options_defaults_are_the_thresholds_defaults() -> None:
     from cosmos.cli import _THRESHOLDS
 
     defaults = Thresholds()
+    assert (defaults.max_torque, defaults.min_clearance) == (0.9, 0.01)  # (the brief's)
     for option, _, words in _THRESHOLDS:
         value = getattr(defaults, option[2:].replace("-", "_"))
         if value is None or value == 0.0:
