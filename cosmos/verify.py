@@ -19,6 +19,10 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple, TextIO, cast
 
+import numpy as np
+
+from cosmos.errors import ExecutionError, ProgramErrors, SourceError
+
 #: Exit statuses (the language contract's).
 OK, FAILED, BAD_PROGRAM = 0, 1, 2
 
@@ -262,7 +266,6 @@ class Verifier:
         that fails, status 1 (its line and the error's message); nothing is raised for
         either.
         """
-        from cosmos.errors import ProgramErrors, SourceError
         from cosmos.lang.compiler import compile_source
 
         try:
@@ -279,7 +282,6 @@ class Verifier:
     def run_plan(self, plan: Any, file: str, lines: int,
                  thresholds: Thresholds = DEFAULT) -> Report:
         """Run a compiled ``plan`` (of a program of ``lines`` lines) from the start."""
-        from cosmos.errors import ExecutionError
         from cosmos.interp.interpreter import Interpreter
 
         loop = self.loop
@@ -309,14 +311,13 @@ class Verifier:
 
         table = self.margins.table
         period = 1.0 / self.servo_rate
+        ran = (table[:, M.TICKS] > 0.0) | (table[:, M.TRACKING] >= 0.0)  # (or observed)
         rows = []
-        for line in range(1, table.shape[0]):
+        for line in np.flatnonzero(ran[1:]) + 1:
             r = table[line]
             ticks = int(r[M.TICKS])
-            if ticks == 0 and r[M.TRACKING] < 0.0:
-                continue  # (never ran)
             rows.append(LineMargins(
-                line, ticks, ticks * period, float(r[M.TORQUE]), int(r[M.TORQUE_JOINT]),
+                int(line), ticks, ticks * period, float(r[M.TORQUE]), int(r[M.TORQUE_JOINT]),
                 float(r[M.JOINT_MARGIN]), int(r[M.JOINT_MARGIN_JOINT]),
                 _finite(r[M.CLEARANCE]),
                 _finite(r[M.SURFACE]) if r[M.SURFACE_TICKS] > 0 else None,
@@ -341,8 +342,6 @@ class _Start:
     """
 
     def __init__(self, loop: Any) -> None:
-        import numpy as np
-
         self.loop = loop
         controller, arm = loop.controller, loop.arm
         self.tool = controller.robot.tool_offset
@@ -351,9 +350,9 @@ class _Start:
         self.simulator = arm._buffer.buffer.copy()
         self.cartesian = loop.setpoint.cartesian.copy()
         self.speed_limit = loop.speed_limit.copy()
+        self.mode = loop.mode
         self.approach_speed = controller.approach_speed
         self.gains = controller.gains
-        self._np = np
 
     def restore(self) -> None:
         """Put the loop back as it was built (the arm at rest at home at t = 0)."""
@@ -368,7 +367,7 @@ class _Start:
         controller.set_source(None)
         controller.set_tool(self.tool)
         arm.set_tool(self.tool)
-        arm.apply_force(self._np.zeros(3))
+        arm.apply_force(np.zeros(3))
         controller._ws.buffer[:] = self.workspace  # posture, gains, the tick's own state
         controller.set_gains(self.gains)
         controller.approach_speed = self.approach_speed
@@ -382,9 +381,7 @@ class _Start:
         arm.reset(self.home)
         loop.setpoint.cartesian[:] = self.cartesian
         loop.setpoint.joints[:] = 0.0
-        from cosmos.control import TaskMode
-
-        loop.mode = TaskMode.POSE
+        loop.mode = self.mode
         loop.ticks = 0
         loop.line = 0
         loop.speed_limit[:] = self.speed_limit
@@ -410,7 +407,8 @@ _TABLE = (("line", "line", 1, "d", None), ("time [s]", "duration", 1, ".3f", Non
 def render(report: Report) -> str:
     """The report as text: a row per line that ran, then the verdict.
 
-    The worst value of each column is marked ``*``, a margin outside its threshold ``!``.
+    The worst value of each column is marked ``*``, a margin outside its threshold ``!``,
+    and the line of a failure ``!`` (in the line column).
     """
     if report.status == BAD_PROGRAM:
         return verdict(report) + "\n"
@@ -429,7 +427,9 @@ def render(report: Report) -> str:
                 line.append("-")
                 continue
             text = format(value * factor, form)
-            if (row.line, name) in bad:
+            if name == "line" and report.status == FAILED and row.line == report.line:
+                text += "!"  # (the line that failed)
+            elif (row.line, name) in bad:
                 text += "!"
             elif largest is not None and value == worst.get(name) and (
                     name != "capped_ticks" or value > 0):

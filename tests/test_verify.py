@@ -182,7 +182,7 @@ def test_a_statement_that_fails_at_run_time_exits_1_at_its_line(tmp_path: Path) 
     table, verdict = out.rstrip("\n").rsplit("\n", 1)
     assert verdict.startswith("<stdin>:2: failed: the guarded move reached its target without "
                               "CONTACT")
-    assert [int(r.split()[0]) for r in table.splitlines()[1:]] == [1, 2]  # line 3 never ran
+    assert [r.split()[0] for r in table.splitlines()[1:]] == ["1", "2!"]  # 3 never ran
 
 
 def test_a_margin_over_its_threshold_exits_1_naming_the_line_and_the_margin() -> None:
