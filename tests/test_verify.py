@@ -183,6 +183,13 @@ def test_a_statement_that_fails_at_run_time_exits_1_at_its_line(tmp_path: Path) 
     assert verdict.startswith("<stdin>:2: failed: the guarded move reached its target without "
                               "CONTACT")
     assert [r.split()[0] for r in table.splitlines()[1:]] == ["1", "2!"]  # 3 never ran
+    status, out, _ = simulate("-", "--json", stdin=GUARDED)
+    report = json.loads(out)
+    assert (status, report["status"], report["line"]) == (1, 1, 2)
+    assert verdict == f"<stdin>:2: failed: {report['reason']}"
+    assert [row["line"] for row in report["lines"]] == [1, 2]
+    assert report["violations"] == []  # (the failure is the statement's, not a margin's)
+    assert report["margins"]["least_clearance"] is None  # (no obstacle)
 
 
 def test_a_margin_over_its_threshold_exits_1_naming_the_line_and_the_margin() -> None:

@@ -88,9 +88,16 @@ _V, _W, _NUDGE, _SETTINGS, _M = 0, 1, 2, 3, 4
 
 @numba.njit(cache=True, nogil=True, inline="always")
 def _least_singular(J, scale, n, k, M, L, v, w, nudge):
-    """The least singular value of ``diag(scale) J`` ((6, n)) by warm inverse iteration.
+    r"""The least singular value of ``diag(scale) J`` ((6, n)) by warm inverse iteration.
 
-    ``M``, ``L`` (k, k) scratch; ``v`` (k,) the last tick's unit eigenvector (updated).
+    .. math::
+        \sigma_{min}(S J) = \sqrt{\lambda_{min}(M)}, \quad M = (S J)^T (S J) \\
+        w = M^{-1} v, \quad v \leftarrow w / \|w\|, \quad \lambda \leftarrow v^T M v
+
+    (:math:`M = (S J)(S J)^T` for more than six joints), from the last tick's unit vector
+    ``v`` nudged along ``nudge``, until :math:`\lambda` changes by less than
+    :data:`SINGULAR_TOLERANCE` of itself. ``M``, ``L`` (k, k) scratch (M and its Cholesky
+    factor); ``v`` (k,) is left holding the eigenvector, for the next tick; ``w`` scratch.
     """
     if n <= 6:  # M = (S J)^T (S J), n x n
         for a in range(k):
