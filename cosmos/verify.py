@@ -344,41 +344,18 @@ class _Start:
     def __init__(self, loop: Any) -> None:
         self.loop = loop
         controller, arm = loop.controller, loop.arm
-        self.tool = controller.robot.tool_offset
         self.home = controller.robot.posture("home")
-        self.workspace = controller._ws.buffer.copy()
-        self.simulator = arm._buffer.buffer.copy()
+        self.controller = controller.snapshot()
+        self.simulator = arm.snapshot()
         self.cartesian = loop.setpoint.cartesian.copy()
         self.speed_limit = loop.speed_limit.copy()
         self.mode = loop.mode
-        self.approach_speed = controller.approach_speed
-        self.gains = controller.gains
 
     def restore(self) -> None:
         """Put the loop back as it was built (the arm at rest at home at t = 0)."""
         loop = self.loop
-        controller, arm = loop.controller, loop.arm
-        for name in arm.surfaces:
-            arm.remove_surface(name)
-        for name in list(controller.obstacles.names):
-            controller.obstacles.remove(name)
-        controller.set_compliance(None)
-        controller.set_press(None)
-        controller.set_source(None)
-        controller.set_tool(self.tool)
-        arm.set_tool(self.tool)
-        arm.apply_force(np.zeros(3))
-        controller._ws.buffer[:] = self.workspace  # posture, gains, the tick's own state
-        controller.set_gains(self.gains)
-        controller.approach_speed = self.approach_speed
-        controller._t_last = -math.inf  # (the servo period is measured from the next tick)
-        controller._attracting = False
-        controller.limited = controller.slowed = False
-        controller.clearance = math.nan
-        controller.eedp.capped = False
-        controller.eedp.m = 6
-        arm._buffer.buffer[:] = self.simulator
-        arm.reset(self.home)
+        loop.controller.restore(self.controller)
+        loop.arm.restore(self.simulator, self.home)
         loop.setpoint.cartesian[:] = self.cartesian
         loop.setpoint.joints[:] = 0.0
         loop.mode = self.mode

@@ -458,3 +458,23 @@ def test_at_the_joints_limits_the_free_directions_give_way_and_the_stiff_ones_ke
         np.testing.assert_allclose(change[:3], (F_out - F_m)[:3], atol=1e-8)
         assert np.array_equal(F_out[3:], F_m[3:])
     assert slowed > 50 and limited > 10
+
+
+def test_restore_puts_the_controller_back_as_it_was_at_its_snapshot():
+    robot = puma560()
+    fresh, used = OperationalSpaceController(robot), OperationalSpaceController(robot)
+    snapshot = used.snapshot()
+    q, dq = robot.posture("home") + 0.1, np.full(6, 0.05)
+    setpoint = SetPoint(6)
+    setpoint.hold(pose_of(robot, q)[0] + [0.01, 0.0, 0.0], pose_of(robot, q)[1])
+    used.set_tool((0.0, 0.0, 0.1))
+    used.set_gains(Gains(kp=900.0))
+    used.obstacles.add("ball", shapes.obstacle_row("sphere", (0.6, 0.0, 0.5), radius=0.05))
+    used.set_press((0.0, 0.0, -1.0), 10.0)
+    for t in range(5):
+        used.command(q, dq, setpoint, TaskMode.POSE, t * 1e-3)
+    used.restore(snapshot)
+    assert not used.obstacles.names and not used.pressing and not used.complying
+    for t in range(3):
+        expected = fresh.command(q, dq, setpoint, TaskMode.POSE, t * 1e-3).copy()
+        assert np.array_equal(used.command(q, dq, setpoint, TaskMode.POSE, t * 1e-3), expected)

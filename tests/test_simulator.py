@@ -141,3 +141,28 @@ def test_bad_step_and_force_are_refused():
         arm.step(np.zeros(3))
     with pytest.raises(ArgumentError, match="force: expected a vector of 3"):
         arm.apply_force([1.0, 2.0])
+
+
+def test_restore_puts_the_arm_back_as_it_was_at_its_snapshot():
+    robot = puma560()
+    arm = Simulator(robot)
+    snapshot = arm.snapshot()
+    home = robot.posture("home")
+    pose = arm.tool_pose().translation.copy()
+    arm.set_tool((0.0, 0.0, 0.1))
+    tool = arm.tool_pose().translation
+    arm.add_surface("table", "plane", tool + [0.0, 0.0, 0.001])  # (1 mm into the tool)
+    assert arm.contact_force[2] == pytest.approx(50.0, rel=1e-6)  # k = 50 000 N/m
+    arm.apply_force((5.0, 0.0, 0.0))
+    for _ in range(50):
+        arm.step(np.zeros(6))
+    assert arm.t > 0.0 and arm.dq.any()
+    arm.restore(snapshot, home)
+    assert arm.surfaces == [] and not arm.force.any() and not arm.force_sensed.any()
+    assert arm.t == 0.0 and np.array_equal(arm.q, home) and not arm.dq.any()
+    assert np.allclose(arm.tool_pose().translation, pose, atol=1e-12)  # the tool as it was
+    fresh = Simulator(robot)
+    for _ in range(20):
+        arm.step(np.zeros(6))
+        fresh.step(np.zeros(6))
+    assert np.array_equal(arm.q, fresh.q)  # the same arm as a new one

@@ -275,6 +275,56 @@ class OperationalSpaceController:
         """The protected links' names, in the order of :attr:`clearances`' rows."""
         return [c.name for c in self._protected]
 
+    @property
+    def tick_buffer(self) -> np.ndarray:
+        """The one buffer the compiled tick works in (flat; read only, for compiled observers).
+
+        :attr:`tau`, :attr:`target`, :attr:`torque_limit`, :attr:`joint_limits`,
+        :attr:`jacobian` and the EEDPs' scale are views of it, at fixed places for the
+        controller's life: an observer's kernel may find them there once.
+        """
+        return self._ws.buffer.reshape(-1)
+
+    @property
+    def joint_limits(self) -> np.ndarray:
+        """The joints' lower and upper limits (2, n) [rad] the tick keeps the arm within."""
+        return self._ws.limits
+
+    @property
+    def jacobian(self) -> np.ndarray:
+        """The tool's Jacobian (6, n) the last tick used (base-frame axes; read only)."""
+        return self._ws.J
+
+    def snapshot(self) -> Any:
+        """What a program can change in the controller, for :meth:`restore` to put back."""
+        return (self._ws.buffer.copy(), self.gains, self.approach_speed,
+                self.robot.tool_offset.copy())
+
+    def restore(self, snapshot: Any) -> None:
+        """Put the controller back as it was at :meth:`snapshot`, with nothing about it.
+
+        No obstacle, compliance, PRESS or approximation; the tool, gains, posture and the
+        compiled tick's own state (its workspace) as they were; the servo period measured
+        afresh from the next tick.
+        """
+        workspace, gains, approach_speed, tool = snapshot
+        for name in list(self.obstacles.names):
+            self.obstacles.remove(name)
+        self.set_compliance(None)
+        self.set_press(None)
+        self.set_source(None)
+        self.set_tool(tool)
+        self._ws.buffer[:] = workspace
+        self.set_gains(gains)
+        self.approach_speed = approach_speed
+        self._t_last = -np.inf
+        self._attracting = False
+        self._args = None  # (the tick's arguments are taken again at the next tick)
+        self.limited = self.slowed = False
+        self.clearance = float("nan")
+        self.eedp.capped = False
+        self.eedp.m = 6
+
     def set_source(self, source: Any) -> None:
         """Take the EEDPs from ``source`` (:mod:`cosmos.control.approximation`), or exactly (None).
 

@@ -302,16 +302,16 @@ class Margins:
         # simulator's kernel buffer, which live as long as they do (found once, here); the
         # simulator's table of surfaces (rows and names: public attributes of it) is made
         # once with it.
-        workspace = controller._ws.buffer.reshape(-1)
-        simulator = arm._buffer.buffer  # type: ignore[attr-defined]
+        workspace = controller.tick_buffer
+        simulator = arm.kernel_buffer  # type: ignore[attr-defined]
         where = self._sheet[_SETTINGS]
         where[_N] = arm.q.size
         where[_TAU] = _offset(controller.tau, workspace)
         where[_TARGET] = _offset(controller.target, workspace)
-        where[_LOWER] = _offset(controller._ws.limits[0], workspace)
-        where[_UPPER] = _offset(controller._ws.limits[1], workspace)
+        where[_LOWER] = _offset(controller.joint_limits[0], workspace)
+        where[_UPPER] = _offset(controller.joint_limits[1], workspace)
         where[_LIMIT] = _offset(controller.torque_limit, workspace)
-        J = controller._ws.J
+        J = controller.jacobian
         where[_J] = _offset(J, workspace)
         where[_J_STRIDE] = J.strides[0] // J.itemsize
         where[_SCALE] = _offset(controller.eedp.scale, workspace)
@@ -319,7 +319,7 @@ class Margins:
         where[_CONTACT] = _offset(arm.contact_force, simulator)
         self._arrays = (workspace, simulator, controller.eedp.position)
         self._eedp = controller.eedp
-        self._surfaces = getattr(arm, "_surfaces", _NO_SURFACES)
+        self._surfaces = getattr(arm, "surface_table", _NO_SURFACES)
         self._kernel = specialised(_collect, self._sheet, *self._arrays, _NO_SURFACES.rows, 0,
                                    1.0, 0.0, 0, 0)
         self._controller = controller

@@ -213,6 +213,37 @@ class Simulator:
         self.t = float(t)
         self._resense()
 
+    @property
+    def kernel_buffer(self) -> np.ndarray:
+        """The one buffer the step's kernels work in (read only, for compiled observers).
+
+        :attr:`q`, :attr:`dq`, :attr:`tau`, :attr:`contact_force` and :attr:`force_sensed`
+        are views of it, at fixed places for the simulator's life.
+        """
+        return self._buffer.buffer
+
+    @property
+    def surface_table(self) -> Any:
+        """The surfaces as the kernels read them: ``rows`` (k, row) and ``names`` (read only)."""
+        return self._surfaces
+
+    def snapshot(self) -> Any:
+        """What a program can change in the simulator, for :meth:`restore` to put back."""
+        return self._buffer.buffer.copy(), self.robot.tool_offset.copy()
+
+    def restore(self, snapshot: Any, q: npt.ArrayLike) -> None:
+        """Put the simulator back as it was at :meth:`snapshot`, at rest at ``q`` at t = 0.
+
+        No surface and no PUSH; the tool and the kernels' settings as they were.
+        """
+        buffer, tool = snapshot
+        for name in self.surfaces:
+            self.remove_surface(name)
+        self.set_tool(tool)
+        self.apply_force(np.zeros(3))
+        self._buffer.buffer[:] = buffer
+        self.reset(q)
+
     def set_tool(self, offset_flange: npt.ArrayLike) -> None:
         """Apply external forces at ``offset_flange`` (3,) [m] in the flange frame from now on."""
         self.robot.set_tool(offset_flange)
