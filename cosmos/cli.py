@@ -106,11 +106,17 @@ def build_parser() -> argparse.ArgumentParser:
                       help="where the typed lines are kept (default ~/.cosmos_history)")
 
     plot = commands.add_parser("plot", help="plot a trace: tool path, tracking error, torques, "
-                               "clearance, forces")
-    plot.add_argument("trace", help="a trace CSV written by cosmos run --trace")
+                               "clearance, forces; or a sweep's results: a pass/fail map")
+    plot.add_argument("trace", help="a trace CSV written by cosmos run --trace, or the results "
+                      "of cosmos sweep -o")
     plot.add_argument("-o", "--output", metavar="OUT.png", help="the image, written at exactly "
                       "this path, its format from its suffix (default: the trace's name with "
                       ".png)")
+    sweep = commands.add_parser("sweep", help="run variants of a program (LET and POINT values "
+                                "set over ranges) on a Dask cluster; one row per variant")
+    from cosmos.sweep.command import add_arguments as sweep_arguments
+
+    sweep_arguments(sweep, _rate, _count)
     eedp = commands.add_parser("eedp", help="the EEDP approximations of sections 9-11: fit "
                                "them, compare them with the exact computation")
     eedp_commands = eedp.add_subparsers(dest="eedp_command", metavar="ACTION",
@@ -368,6 +374,12 @@ def _repl(args: argparse.Namespace, stdin: TextIO, stdout: TextIO, stderr: TextI
     return run_repl(args, stdin, stdout, stderr)
 
 
+def _sweep(args: argparse.Namespace, stdin: TextIO, stdout: TextIO, stderr: TextIO) -> int:
+    from cosmos.sweep.command import main as sweep
+
+    return sweep(args, stdin, stdout, stderr)
+
+
 def _eedp(args: argparse.Namespace, stdin: TextIO, stdout: TextIO, stderr: TextIO) -> int:
     from cosmos import eedp_report
 
@@ -381,8 +393,10 @@ def _eedp(args: argparse.Namespace, stdin: TextIO, stdout: TextIO, stderr: TextI
 
 def _plot(args: argparse.Namespace, stdin: TextIO, stdout: TextIO, stderr: TextIO) -> int:
     from cosmos.plot import default_output, plot_trace
+    from cosmos.sweep.plot import is_results, plot_results
 
-    written = plot_trace(args.trace, args.output or default_output(args.trace))
+    draw = plot_results if is_results(args.trace) else plot_trace
+    written = draw(args.trace, args.output or default_output(args.trace))
     stdout.write(f"{written}\n")
     return OK
 
@@ -405,7 +419,7 @@ def main(argv: Sequence[str] | None = None, *, stdin: TextIO | None = None,
         # numba's, without BLAS). The user's own setting is kept.
         os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     handler = {"run": _run, "check": _check, "repl": _repl, "plot": _plot,
-               "eedp": _eedp}[args.command]
+               "eedp": _eedp, "sweep": _sweep}[args.command]
     try:
         return handler(args, stdin, stdout, stderr)
     except ProgramErrors as errors:

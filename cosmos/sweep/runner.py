@@ -1,0 +1,247 @@
+"""Run a sweep's variants on a Dask cluster and gather one row per variant as they finish.
+
+Each variant is one Dask task (:func:`verify_variant`) that runs the variant's text through
+:class:`cosmos.verify.Verifier` on a worker. A worker keeps one Verifier per thread (the arm
+built and the compiled kernels loaded once, on its first task) in its own state, so that the
+start-up is paid once per worker and not once per variant.
+
+The client keeps a bounded number of tasks on the cluster (twice its threads), submits the next
+as each one finishes (:class:`distributed.as_completed`), and turns each outcome into a row:
+a variant that raises, or whose worker dies under it (a :class:`distributed.KilledWorker`
+after the scheduler's ``allowed-failures``), is an error row and the sweep goes on. Ctrl-C
+(KeyboardInterrupt) cancels what is still on the cluster; the rows that finished are kept.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+import uuid
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, TextIO
+
+from cosmos.sweep.variants import Sweep
+
+if TYPE_CHECKING:
+    from distributed import Client
+
+__all__ = ["ALLOWED_FAILURES", "ERROR", "Outcome", "SweepRun", "local_cluster", "run_sweep",
+           "verify_variant"]
+
+#: The ``status`` of a variant without a verdict: its check raised, or killed its worker.
+ERROR = -1
+#: How many of a worker's threads' worth of tasks the client keeps on the cluster.
+AHEAD = 2
+
+#: A local cluster's scheduler lets a task's worker die this many times before the task is an
+#: error row (the next death): one more try, for a variant that was only queued on a worker
+#: that another variant killed.
+ALLOWED_FAILURES = 1
+
+#: A task's outcome: (status, failing line or None, reason or None, margins).
+Outcome = tuple[int, int | None, str | None, dict[str, Any]]
+
+_OWN: dict[Any, Any] = {}  # the Verifiers of a process that is no Dask worker
+
+
+def local_cluster(workers: int) -> Any:
+    """A :class:`distributed.LocalCluster` of ``workers`` processes of one thread each.
+
+    Without the dashboard, its log lines off the terminal, and a task that kills its worker
+    given up after :data:`ALLOWED_FAILURES` more tries.
+    """
+    import logging
+
+    import dask
+    from distributed import LocalCluster
+
+    with dask.config.set({"distributed.scheduler.allowed-failures": ALLOWED_FAILURES}):
+        return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                            dashboard_address=None, silence_logs=logging.CRITICAL)
+
+
+def verify_variant(source: str, file: str, servo_rate: float, thresholds: Any) -> Outcome:
+    """The task: check one variant's text on this worker with its Verifier.
+
+    The Verifier (an arm built and its kernels loaded) is the worker's state, made on the
+    worker's first task for each servo rate and thread and kept on the
+    :class:`distributed.Worker` for the tasks after it.
+    """
+    from cosmos.verify import Verifier
+
+    verifiers = _verifiers()
+    key = (servo_rate, threading.get_ident())
+    verifier = verifiers.get(key)
+    if verifier is None:
+        verifier = verifiers[key] = Verifier(servo_rate=servo_rate)
+    report = verifier.run(source, file, thresholds)
+    return int(report.status), report.line, report.reason, dict(report.margins())
+
+
+def _verifiers() -> dict[Any, Any]:
+    """This worker's Verifiers by (servo rate, thread), kept on the worker object."""
+    from distributed import get_worker
+
+    try:
+        worker = get_worker()
+    except ValueError:  # (not in a task on a worker: this process's own)
+        return _OWN
+    verifiers = getattr(worker, "cosmos_verifiers", None)
+    if verifiers is None:
+        verifiers = {}
+        worker.cosmos_verifiers = verifiers  # type: ignore[attr-defined]
+    return verifiers
+
+
+@dataclass
+class SweepRun:
+    """What a sweep gathered.
+
+    Attributes:
+        outcomes: each finished variant's outcome by its index.
+        interrupted: Ctrl-C stopped the sweep before every variant finished.
+        wall: wall time from the first task submitted to the last row [s].
+        threads: the cluster's threads when the sweep started.
+    """
+
+    outcomes: dict[int, Outcome] = field(default_factory=dict)
+    interrupted: bool = False
+    wall: float = 0.0
+    threads: int = 0
+
+
+Task = Callable[..., Outcome]
+
+
+def run_sweep(sweep: Sweep, client: Client, *, servo_rate: float = 1000.0,
+              thresholds: Any = None, task: Task = verify_variant,
+              on_outcome: Callable[[int, Outcome], None] | None = None,
+              progress: TextIO | None = None) -> SweepRun:
+    """Run every variant of ``sweep`` on the cluster of ``client``; rows stream back.
+
+    Args:
+        sweep: the variants.
+        client: a connected Dask client (a LocalCluster's or a remote scheduler's).
+        servo_rate: the Verifier's servo rate [Hz].
+        thresholds: the margins' thresholds (:class:`cosmos.verify.Thresholds`; its defaults
+            when None).
+        task: the function run per variant, ``task(source, file, servo_rate, thresholds)``
+            returning an :data:`Outcome` (:func:`verify_variant`; another for tests).
+        on_outcome: called with each variant's index and outcome as it arrives.
+        progress: a terminal to draw a progress line on, or None.
+
+    Returns:
+        The outcomes gathered; after a Ctrl-C (``interrupted``), those that had finished.
+    """
+    from distributed import as_completed
+
+    if thresholds is None:
+        from cosmos.verify import Thresholds
+
+        thresholds = Thresholds()
+    threads = max(1, sum(client.nthreads().values()))
+    run = SweepRun(threads=threads)
+    token = uuid.uuid4().hex[:12]  # (keys unique to this sweep on a shared cluster)
+    pending: dict[str, tuple[int, Any]] = {}  # key: (variant, future), on the cluster
+    upcoming = iter(range(len(sweep)))
+    line = _ProgressLine(progress, len(sweep))
+
+    def submit() -> Any:
+        index = next(upcoming, None)
+        if index is None:
+            return None
+        future = client.submit(task, sweep.variant(index), sweep.file, servo_rate, thresholds,
+                               key=f"cosmos-variant-{token}-{index}", pure=False)
+        pending[str(future.key)] = (index, future)
+        return future
+
+    start = time.perf_counter()
+    limit, looked = AHEAD * threads, start
+    try:
+        finished = as_completed([future for future in (submit() for _ in range(limit))
+                                 if future is not None])
+        for future in finished:
+            index, _ = pending.pop(str(future.key))
+            outcome = _outcome(future)
+            future.release()
+            run.outcomes[index] = outcome
+            now = time.perf_counter()
+            if now - looked > 1.0:  # (workers may have joined or left the cluster)
+                limit, looked = AHEAD * max(1, sum(client.nthreads().values())), now
+            while len(pending) < limit:
+                following = submit()
+                if following is None:
+                    break
+                finished.add(following)
+            if on_outcome is not None:
+                on_outcome(index, outcome)
+            line.update(outcome)
+    except KeyboardInterrupt:
+        run.interrupted = True
+        if pending:
+            client.cancel([future for _, future in pending.values()])
+    finally:
+        line.close()
+        run.wall = time.perf_counter() - start
+    return run
+
+
+def _outcome(future: Any) -> Outcome:
+    """A finished task's outcome; an error row when it raised or its worker died."""
+    from distributed import KilledWorker
+
+    if future.status == "finished":
+        status, failing, reason, margins = future.result()
+        return int(status), failing, reason, dict(margins)
+    if future.status == "cancelled":
+        return ERROR, None, "the task was cancelled on the cluster", {}
+    error = future.exception()
+    if isinstance(error, KilledWorker):
+        return ERROR, None, ("the variant's worker died while it ran (the scheduler gave up "
+                             "on it after its allowed failures)"), {}
+    text = str(error).strip().splitlines()
+    detail = f": {text[0]}" if text else ""
+    return ERROR, None, f"the check raised {type(error).__name__}{detail}", {}
+
+
+class _ProgressLine:
+    """``  37/120 variants  31 passed  6 failed  0 errors  4.1/s`` on a terminal."""
+
+    def __init__(self, stream: TextIO | None, total: int, interval: float = 0.2) -> None:
+        self.stream = stream if stream is not None and _isatty(stream) else None
+        self.total = total
+        self.interval = interval
+        self._start = time.perf_counter()
+        self._next = 0.0
+        self._width = 0
+        self._done = self._passed = self._errors = 0
+
+    def update(self, outcome: Outcome) -> None:
+        """Count one more outcome; redraw when ``interval`` has passed, or at the last."""
+        if self.stream is None:
+            return
+        self._done += 1
+        self._passed += outcome[0] == 0
+        self._errors += outcome[0] == ERROR
+        now = time.perf_counter()
+        if now < self._next and self._done < self.total:
+            return
+        self._next = now + self.interval
+        rate = self._done / max(now - self._start, 1e-9)
+        text = (f"  {self._done}/{self.total} variants  {self._passed} passed  "
+                f"{self._done - self._passed - self._errors} failed  {self._errors} errors  "
+                f"{rate:.1f}/s ")
+        self._width = max(self._width, len(text))
+        self.stream.write("\r" + text)
+        self.stream.flush()
+
+    def close(self) -> None:
+        if self.stream is not None and self._width:
+            self.stream.write("\r" + " " * self._width + "\r")
+            self.stream.flush()
+            self._width = 0
+
+
+def _isatty(stream: TextIO) -> bool:
+    return bool(getattr(stream, "isatty", lambda: False)())
