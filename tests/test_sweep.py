@@ -293,3 +293,34 @@ def test_plot_of_a_file_that_is_neither_is_a_clear_error(tmp_path, capsys):
     path.write_text("not parquet")
     assert main(["plot", str(path)]) == 2
     assert "is not a Parquet file" in capsys.readouterr().err
+
+
+def test_the_summary_counts_names_the_worst_margins_and_the_lines_that_fail_most():
+    from cosmos.sweep.results import summary
+    from cosmos.sweep.runner import SweepRun
+
+    sweep = grid_sweep()
+    run = SweepRun(wall=2.0, threads=2)
+    for index, (x, y) in enumerate(sweep.values):
+        if (x, y) in (INSIDE, BEYOND):
+            run.outcomes[index] = (2, 4, f"target.cos:4:1: error: at ({x}, {y})", {})
+        elif (x, y) == (0.6, 0.4):
+            run.outcomes[index] = (ERROR, None, "the check raised RuntimeError: bug", {})
+        else:
+            run.outcomes[index] = (0, None, None, {
+                "peak_torque": 0.5 + x / 10, "peak_torque_line": 4, "least_clearance": y + x,
+                "least_clearance_line": 5, "ticks": 1700, "duration": 1.7})
+    out = io.StringIO()
+    summary(Results.of(sweep, run), sweep, run, "2 local workers", None, out)
+    text = out.getvalue()
+    assert text.startswith("target.cos: 9 variants in 2.0 s on 2 local workers (4.50 variants/s):"
+                           " 6 passed, 2 failed, 1 errors\n")
+    assert "  status  2: 2 (compile error)\n" in text
+    lines = text.splitlines()
+    clearance = next(line for line in lines if "least_clearance" in line).split()
+    assert clearance == ["least_clearance", "0.4", "line", "5", "x=0.4,", "y=0"]
+    torque = next(line for line in lines if "peak_torque" in line).split()
+    assert torque[:2] == ["peak_torque", "0.58"] and torque[-2:] == ["x=0.8,", "y=0"]  # (first)
+    assert not any("ticks" in line or "duration" in line for line in lines)
+    assert "    line 4: 2 variants   MOVE TO (x, y, 0.40) IN 1.5 S" in lines
+    assert "  errors: the check raised RuntimeError: bug (x=0.6, y=0.4)" in lines

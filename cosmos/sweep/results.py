@@ -253,7 +253,10 @@ def summary(results: Results, sweep: Sweep, run: SweepRun, workers: str,
         stream.write("  worst margins:\n")
         width = max(len(name) for name, _, _ in worst)
         for name, value, row in worst:
-            stream.write(f"    {name:<{width}}  {_shown(value):>10}   {_variant(results, row)}\n")
+            where = row.get(f"{name}_line")
+            at = f"line {where}" if where else ""
+            stream.write(f"    {name:<{width}}  {_shown(value):>10}  {at:<9}  "
+                         f"{_variant(results, row)}\n")
     failing = Counter(row["line"] for row in rows if row["status"] != 0 and row["line"])
     if failing:
         lines = sweep.source.split("\n")
@@ -275,8 +278,14 @@ def summary(results: Results, sweep: Sweep, run: SweepRun, workers: str,
 
 
 def _worst(results: Results) -> Iterable[tuple[str, float, dict[str, Any]]]:
-    """Each margin's worst value over the variants, and the variant's row."""
+    """Each margin's worst value over the variants, and the variant's row.
+
+    The margins are the columns after ``reason`` but those that say where a margin was
+    (``_line``, ``_joint``) and the run's ``ticks`` and ``duration``.
+    """
     for name in results.margins:
+        if name.endswith(("_line", "_joint")) or name in ("ticks", "duration"):
+            continue
         present = [row for row in results.rows if _finite(row.get(name))]
         if not present:
             continue
