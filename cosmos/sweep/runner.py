@@ -48,8 +48,9 @@ _OWN: dict[Any, Any] = {}  # the Verifiers of a process that is no Dask worker
 def local_cluster(workers: int) -> Any:
     """A :class:`distributed.LocalCluster` of ``workers`` processes of one thread each.
 
-    Without the dashboard, its log lines off the terminal, and a task that kills its worker
-    given up after :data:`ALLOWED_FAILURES` more tries.
+    Without the dashboard, its log lines off the terminal, its workers deaf to Ctrl-C
+    (:mod:`cosmos.sweep.local_worker`: the client stops the sweep and closes them), and a task
+    that kills its worker given up after :data:`ALLOWED_FAILURES` more tries.
     """
     import logging
 
@@ -58,7 +59,8 @@ def local_cluster(workers: int) -> Any:
 
     with dask.config.set({"distributed.scheduler.allowed-failures": ALLOWED_FAILURES}):
         return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                            dashboard_address=None, silence_logs=logging.CRITICAL)
+                            dashboard_address=None, silence_logs=logging.CRITICAL,
+                            preload=["cosmos.sweep.local_worker"])  # (Ctrl-C: the client's)
 
 
 def verify_variant(source: str, file: str, servo_rate: float, thresholds: Any) -> Outcome:
