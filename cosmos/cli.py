@@ -130,6 +130,9 @@ def build_parser() -> argparse.ArgumentParser:
     from cosmos.sweep.command import add_arguments as sweep_arguments
 
     sweep_arguments(sweep, _rate, _count)
+    for option, metavar, words in _THRESHOLDS:
+        sweep.add_argument(option, metavar=metavar, type=_number(option), default=None,
+                           help=words)
     eedp = commands.add_parser("eedp", help="the EEDP approximations of sections 9-11: fit "
                                "them, compare them with the exact computation")
     eedp_commands = eedp.add_subparsers(dest="eedp_command", metavar="ACTION",

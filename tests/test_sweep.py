@@ -179,7 +179,7 @@ def test_a_program_with_a_syntax_error_exits_2_with_its_line(tmp_path, capsys):
 # ------------------------------------------------------------------ on the cluster
 
 
-def test_the_cluster_gives_up_on_a_killer_after_one_more_try(client):
+def test_the_local_scheduler_leaves_the_retries_of_a_killed_task_to_the_client(client):
     assert client.run_on_scheduler(lambda dask_scheduler: dask_scheduler.allowed_failures) \
         == ALLOWED_FAILURES
     assert sorted(client.nthreads().values()) == [1, 1]
@@ -213,7 +213,8 @@ def test_a_variant_that_raises_or_kills_its_worker_is_an_error_row_and_the_rest_
     assert rows[(0.6, 0.2)]["status"] == ERROR
     assert rows[(0.6, 0.2)]["reason"] == "the check raised RuntimeError: a bug in the check"
     assert rows[(0.8, 0.0)]["status"] == ERROR
-    assert "worker died" in rows[(0.8, 0.0)]["reason"]
+    assert rows[(0.8, 0.0)]["reason"] == \
+        "the variant's worker died while it ran (2 workers, one after the other)"
     assert rows[(0.6, 0.2)]["line"] is None and rows[(0.6, 0.2)]["steps"] is None
     statuses = {point: row["status"] for point, row in rows.items()
                 if point not in ((0.6, 0.2), (0.8, 0.0))}
@@ -324,3 +325,90 @@ def test_the_summary_counts_names_the_worst_margins_and_the_lines_that_fail_most
     assert not any("ticks" in line or "duration" in line for line in lines)
     assert "    line 4: 2 variants   MOVE TO (x, y, 0.40) IN 1.5 S" in lines
     assert "  errors: the check raised RuntimeError: bug (x=0.6, y=0.4)" in lines
+
+
+# ------------------------------------------------------------------ the real check, end to end
+
+
+def test_the_sweep_of_the_grid_fails_exactly_the_two_corners_with_status_2_at_line_4(
+        client, program, tmp_path, capsys):
+    output = tmp_path / "grid.parquet"
+    status = main(["sweep", str(program), *GRID, "--scheduler", client.scheduler.address,
+                   "-o", str(output)])
+    captured = capsys.readouterr()
+    assert status == 1  # (a variant failed)
+    results = read_results(output)
+    rows = {(row["x"], row["y"]): row for row in results.rows}
+    assert list(rows) == [(x, y) for x in (0.4, 0.6, 0.8) for y in (0.0, 0.2, 0.4)]
+    assert {point for point, row in rows.items() if row["status"] != 0} == {INSIDE, BEYOND}
+    assert (rows[INSIDE]["status"], rows[INSIDE]["line"]) == (2, 4)
+    assert (rows[BEYOND]["status"], rows[BEYOND]["line"]) == (2, 4)
+    assert "is inside obstacle 'ball'" in rows[INSIDE]["reason"]
+    assert "out of reach" in rows[BEYOND]["reason"]
+    assert results.columns[:5] == ["x", "y", "status", "line", "reason"]
+    assert {"peak_torque", "least_clearance", "least_joint_margin", "ticks"} <= \
+        set(results.margins)
+    passed = [row for row in results.rows if row["status"] == 0]
+    assert all(row["line"] is None and row["reason"] is None for row in passed)
+    assert all(0.0 < row["peak_torque"] < 0.9 and row["least_clearance"] > 0.01
+               for row in passed)
+    assert rows[INSIDE]["peak_torque"] is None  # (nothing ran)
+    assert "9 variants" in captured.out and "7 passed, 2 failed, 0 errors" in captured.out
+    assert "line 4: 2 variants   MOVE TO (x, y, 0.40) IN 1.5 S" in captured.out
+    # Each worker built one Verifier and kept it for every variant it ran.
+    built = client.run(lambda dask_worker: len(getattr(dask_worker, "cosmos_verifiers", {})))
+    assert max(built.values()) == 1
+
+
+def test_a_variants_row_holds_the_margins_of_the_same_program_checked_alone(client, program,
+                                                                             tmp_path):
+    from cosmos.verify import Thresholds, Verifier
+
+    output = tmp_path / "one.csv"
+    assert main(["sweep", str(program), "--set", "x=0.6", "--set", "y=0.2", "--scheduler",
+                 client.scheduler.address, "-o", str(output)]) == 0
+    (row,) = read_results(output).rows
+    alone = Verifier().run(PROGRAM.replace("LET x = 0.5", "LET x = 0.6")
+                           .replace("LET y = 0.0", "LET y = 0.2"), str(program), Thresholds())
+    assert alone.status == row["status"] == 0
+    margins = alone.margins()
+    assert margins["least_clearance"] > 0.01 and margins["least_surface_margin"] is None
+    for name, value in margins.items():
+        assert row[name] == (None if value is None else pytest.approx(value, rel=1e-12)), name
+
+
+def test_a_threshold_outside_which_a_margin_falls_fails_the_variant_with_status_1(
+        client, program, tmp_path):
+    output = tmp_path / "strict.csv"
+    assert main(["sweep", str(program), "--set", "x=0.6", "--set", "y=0.2", "--scheduler",
+                 client.scheduler.address, "--max-torque", "0.01", "-o", str(output)]) == 1
+    (row,) = read_results(output).rows
+    assert row["status"] == 1
+    assert row["line"] == row["peak_torque_line"]
+    assert "torque" in row["reason"]
+
+
+def test_the_same_seed_gives_the_same_rows_in_the_same_order(client, program, tmp_path):
+    texts = []
+    for name in ("first.csv", "again.csv"):
+        output = tmp_path / name
+        assert main(["sweep", str(program), "--set", "x=0.45:0.75", "--set", "y=0.0:0.3",
+                     "--samples", "4", "--seed", "11", "--scheduler",
+                     client.scheduler.address, "-o", str(output)]) in (0, 1)
+        texts.append(output.read_text())
+    assert texts[0] == texts[1]
+    drawn = Sweep(PROGRAM, "t.cos", [parse_setting("x=0.45:0.75", sampled=True),
+                                     parse_setting("y=0.0:0.3", sampled=True)],
+                  samples=4, seed=11).values
+    rows = read_results(tmp_path / "first.csv").rows
+    assert [[row["x"], row["y"]] for row in rows] == drawn.tolist()
+
+
+def test_the_default_is_a_local_cluster_of_workers_processes(program, tmp_path, capsys):
+    output = tmp_path / "local.csv"
+    assert main(["sweep", str(program), "--set", "x=0.5", "--set", "y=0.1", "--workers", "1",
+                 "-o", str(output)]) == 0
+    out = capsys.readouterr().out
+    assert ": 1 variant in " in out and " on 1 local worker (" in out
+    (row,) = read_results(output).rows
+    assert (row["x"], row["y"], row["status"]) == (0.5, 0.1, 0)

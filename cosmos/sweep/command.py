@@ -67,8 +67,10 @@ def main(args: argparse.Namespace, stdin: TextIO, stdout: TextIO, stderr: TextIO
     from cosmos.sweep.runner import run_sweep
     from cosmos.verify import Thresholds
 
+    thresholds = Thresholds(**{name: getattr(args, name) for name in Thresholds._fields
+                               if getattr(args, name, None) is not None})
     with _cluster(args, stderr) as (client, workers):
-        run = run_sweep(sweep, client, servo_rate=args.servo_rate, thresholds=Thresholds(),
+        run = run_sweep(sweep, client, servo_rate=args.servo_rate, thresholds=thresholds,
                         progress=stderr)
         results = Results.of(sweep, run)
         if output is not None:  # (written before the cluster closes: a stuck close loses none)

@@ -235,8 +235,9 @@ def summary(results: Results, sweep: Sweep, run: SweepRun, workers: str,
     counts = Counter(row["status"] for row in rows)
     done, total = len(rows), len(sweep)
     rate = done / max(run.wall, 1e-9)
-    head = f"{sweep.file}: {done} of {total} variants" if run.interrupted else \
-        f"{sweep.file}: {total} variants"
+    noun = "variant" if total == 1 else "variants"
+    head = f"{sweep.file}: {done} of {total} {noun}" if run.interrupted else \
+        f"{sweep.file}: {total} {noun}"
     failed = done - counts[0] - counts[ERROR]
     stream.write(f"{head} in {run.wall:.1f} s on {workers} ({rate:.2f} variants/s): "
                  f"{counts[0]} passed, {failed} failed, {counts[ERROR]} errors\n")

@@ -7,8 +7,8 @@ start-up is paid once per worker and not once per variant.
 
 The client keeps a bounded number of tasks on the cluster (twice its threads), submits the next
 as each one finishes (:class:`distributed.as_completed`), and turns each outcome into a row:
-a variant that raises, or whose worker dies under it (a :class:`distributed.KilledWorker`
-after the scheduler's ``allowed-failures``), is an error row and the sweep goes on. Ctrl-C
+a variant that raises is an error row, and so is one whose worker died under it
+(:class:`distributed.KilledWorker`) twice (:data:`KILLS`); the sweep goes on. Ctrl-C
 (KeyboardInterrupt) cancels what is still on the cluster; the rows that finished are kept.
 """
 
@@ -17,6 +17,7 @@ from __future__ import annotations
 import threading
 import time
 import uuid
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, TextIO
@@ -34,13 +35,18 @@ ERROR = -1
 #: How many of a worker's threads' worth of tasks the client keeps on the cluster.
 AHEAD = 2
 
-#: A local cluster's scheduler lets a task's worker die this many times before the task is an
-#: error row (the next death): one more try, for a variant that was only queued on a worker
-#: that another variant killed.
-ALLOWED_FAILURES = 1
+#: A local cluster's scheduler gives a task up at the first death of its worker
+#: (:class:`distributed.KilledWorker`): the client decides what to try again (:data:`KILLS`).
+ALLOWED_FAILURES = 0
+#: A variant is an error row when this many workers died while it was on them. Every variant
+#: on a worker that dies (running or only queued there) is tried again, and those tried again
+#: go one at a time, so that a variant that was only queued beside the one that killed the
+#: worker is not with it when it kills the next.
+KILLS = 2
 
 #: A task's outcome: (status, failing line or None, reason or None, margins).
 Outcome = tuple[int, int | None, str | None, dict[str, Any]]
+_DIED: Outcome = (ERROR, None, "its worker died", {})  # (tried again up to KILLS)
 
 _OWN: dict[Any, Any] = {}  # the Verifiers of a process that is no Dask worker
 
@@ -49,8 +55,8 @@ def local_cluster(workers: int) -> Any:
     """A :class:`distributed.LocalCluster` of ``workers`` processes of one thread each.
 
     Without the dashboard, its log lines off the terminal, its workers deaf to Ctrl-C
-    (:mod:`cosmos.sweep.local_worker`: the client stops the sweep and closes them), and a task
-    that kills its worker given up after :data:`ALLOWED_FAILURES` more tries.
+    (:mod:`cosmos.sweep.local_worker`: the client stops the sweep and closes them), and the
+    scheduler's retries of a task whose worker died left to the client (:data:`KILLS`).
     """
     import logging
 
@@ -60,6 +66,8 @@ def local_cluster(workers: int) -> Any:
     with dask.config.set({"distributed.scheduler.allowed-failures": ALLOWED_FAILURES}):
         return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                             dashboard_address=None, silence_logs=logging.CRITICAL,
+                            scheduler_kwargs={"dashboard_address": ":0"},  # (its /health:
+                            # on a free port, not a warning that 8787 is taken)
                             preload=["cosmos.sweep.local_worker"])  # (Ctrl-C: the client's)
 
 
@@ -147,14 +155,23 @@ def run_sweep(sweep: Sweep, client: Client, *, servo_rate: float = 1000.0,
     token = uuid.uuid4().hex[:12]  # (keys unique to this sweep on a shared cluster)
     pending: dict[str, tuple[int, Any]] = {}  # key: (variant, future), on the cluster
     upcoming = iter(range(len(sweep)))
+    deaths: dict[int, int] = {}  # variant: how many workers died while it was on them
+    suspects: deque[int] = deque()  # variants to try again, one at a time
+    retrying: list[int] = []  # the suspect on the cluster (at most one)
     line = _ProgressLine(progress, len(sweep))
 
     def submit() -> Any:
-        index = next(upcoming, None)
-        if index is None:
-            return None
+        index: int | None
+        if suspects and not retrying:
+            index = suspects.popleft()
+            retrying.append(index)
+        else:
+            index = next(upcoming, None)
+            if index is None:
+                return None
+        attempt = deaths.get(index, 0)
         future = client.submit(task, sweep.variant(index), sweep.file, servo_rate, thresholds,
-                               key=f"cosmos-variant-{token}-{index}", pure=False)
+                               key=f"cosmos-variant-{token}-{index}-{attempt}", pure=False)
         pending[str(future.key)] = (index, future)
         return future
 
@@ -165,20 +182,31 @@ def run_sweep(sweep: Sweep, client: Client, *, servo_rate: float = 1000.0,
                                  if future is not None])
         for future in finished:
             index, _ = pending.pop(str(future.key))
-            outcome = _outcome(future)
+            if retrying == [index]:
+                retrying.clear()
+            outcome: Outcome | None = _outcome(future)
             future.release()
-            run.outcomes[index] = outcome
+            if outcome is _DIED:
+                deaths[index] = deaths.get(index, 0) + 1
+                if deaths[index] < KILLS:
+                    suspects.append(index)
+                    outcome = None
+                else:
+                    outcome = (ERROR, None, f"the variant's worker died while it ran ({KILLS} "
+                               "workers, one after the other)", {})
             now = time.perf_counter()
             if now - looked > 1.0:  # (workers may have joined or left the cluster)
                 limit, looked = AHEAD * max(1, sum(client.nthreads().values())), now
-            while len(pending) < limit:
+            while len(pending) < limit or (suspects and not retrying):
                 following = submit()
                 if following is None:
                     break
                 finished.add(following)
-            if on_outcome is not None:
-                on_outcome(index, outcome)
-            line.update(outcome)
+            if outcome is not None:
+                run.outcomes[index] = outcome
+                if on_outcome is not None:
+                    on_outcome(index, outcome)
+                line.update(outcome)
     except KeyboardInterrupt:
         run.interrupted = True
         if pending:
@@ -190,7 +218,10 @@ def run_sweep(sweep: Sweep, client: Client, *, servo_rate: float = 1000.0,
 
 
 def _outcome(future: Any) -> Outcome:
-    """A finished task's outcome; an error row when it raised or its worker died."""
+    """A finished task's outcome.
+
+    An error row when it raised; :data:`_DIED` when its worker died under it.
+    """
     from distributed import KilledWorker
 
     if future.status == "finished":
@@ -200,8 +231,7 @@ def _outcome(future: Any) -> Outcome:
         return ERROR, None, "the task was cancelled on the cluster", {}
     error = future.exception()
     if isinstance(error, KilledWorker):
-        return ERROR, None, ("the variant's worker died while it ran (the scheduler gave up "
-                             "on it after its allowed failures)"), {}
+        return _DIED
     text = str(error).strip().splitlines()
     detail = f": {text[0]}" if text else ""
     return ERROR, None, f"the check raised {type(error).__name__}{detail}", {}
