@@ -125,5 +125,5 @@ def _verdict(statuses: list[int]) -> str:
 def _marker_size(cells: dict[tuple[float, ...], Any], names: list[str]) -> float:
     """Markers [pt^2] that about fill a grid's cells, smaller for many scattered points."""
     across = max(len({point[k] for point in cells}) for k in range(max(1, len(names))))
-    side = min(40.0, 320.0 / max(across, 1))  # [pt]
+    side = min(60.0, 320.0 / max(across, 1))  # [pt]
     return max(side, 3.0) ** 2
