@@ -19,6 +19,10 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple, TextIO, cast
 
+import numpy as np
+
+from cosmos.errors import ExecutionError, ProgramErrors, SourceError
+
 #: Exit statuses (the language contract's).
 OK, FAILED, BAD_PROGRAM = 0, 1, 2
 
@@ -71,7 +75,8 @@ class LineMargins(NamedTuple):
         peak_contact_force: the peak force of the surfaces on the tool [N]; None without a
             surface.
         capped_ticks: the ticks whose task inertia was capped (near a singularity).
-        least_singular: the least singular value of the scaled Jacobian S J [m].
+        least_singular: the least singular value of the scaled Jacobian S J [m], over the
+            ticks of an operational-space task; None for a line of joint moves only.
         peak_tracking: the peak distance of the tool point from its set-point [m].
     """
 
@@ -86,7 +91,7 @@ class LineMargins(NamedTuple):
     least_surface_margin: float | None
     peak_contact_force: float | None
     capped_ticks: int
-    least_singular: float
+    least_singular: float | None
     peak_tracking: float
 
 
@@ -106,14 +111,19 @@ class Violation(NamedTuple):
     value: float
     threshold: str
     limit: float
+    joint: int | None = None
 
     def words(self) -> str:
-        """The violation in a sentence: which margin, its value, the threshold."""
-        unit, scale = _UNITS[self.margin]
+        """The violation in a sentence: which margin, its value, the threshold (SI units)."""
+        unit = _UNITS[self.margin]
         side = "over" if self.threshold.startswith("max") else "under"
         option = "--" + self.threshold.replace("_", "-")
-        return (f"{_LABELS[self.margin]} {self.value * scale:.4g}{unit} is {side} {option} "
-                f"{self.limit * scale:.4g}{unit}")
+        value = f"{self.value:.4g}{unit}"
+        if self.margin == "peak_torque":
+            value = f"{self.value:.4g} of joint {self.joint}'s limit"
+        elif self.joint is not None:
+            value += f" (joint {self.joint})"
+        return f"{_LABELS[self.margin]} {value} is {side} {option} {self.limit:g}{unit}"
 
 
 #: Which margin each threshold holds, and whether the margin is a peak (over is bad).
@@ -122,16 +132,15 @@ _CHECKS = (("peak_torque", "max_torque"), ("least_clearance", "min_clearance"),
            ("peak_contact_force", "max_contact_force"),
            ("least_surface_margin", "min_surface_margin"),
            ("least_singular", "min_singular"), ("peak_tracking", "max_tracking"))
-#: Each margin's unit in words and its factor from SI.
-_UNITS = {"peak_torque": (" of the limit", 1.0), "least_clearance": (" mm", 1e3),
-          "least_joint_margin": (" rad", 1.0), "peak_contact_force": (" N", 1.0),
-          "least_surface_margin": (" mm", 1e3), "least_singular": (" m", 1.0),
-          "peak_tracking": (" mm", 1e3)}
+#: Each margin's unit, as its threshold's option takes it.
+_UNITS = {"peak_torque": "", "least_clearance": " m", "least_joint_margin": " rad",
+          "peak_contact_force": " N", "least_surface_margin": " m", "least_singular": " m",
+          "peak_tracking": " m"}
 _LABELS = {"peak_torque": "peak torque", "least_clearance": "least clearance",
            "least_joint_margin": "least joint-limit margin",
            "peak_contact_force": "peak contact force",
            "least_surface_margin": "least surface margin",
-           "least_singular": "least singular value of J", "peak_tracking": "peak tracking error"}
+           "least_singular": "least singular value of S J", "peak_tracking": "peak tracking error"}
 #: The margins of :meth:`Report.margins` that are peaks (the others are leasts).
 _PEAKS = ("peak_torque", "peak_contact_force", "peak_tracking")
 
@@ -217,7 +226,8 @@ def violations(lines: list[LineMargins], thresholds: Thresholds) -> list[Violati
             if value is None or limit is None:
                 continue
             if value > limit if threshold.startswith("max") else value < limit:
-                found.append(Violation(row.line, margin, value, threshold, limit))
+                joint = getattr(row, f"{margin}_joint", None)
+                found.append(Violation(row.line, margin, value, threshold, limit, joint))
     return found
 
 
@@ -256,7 +266,6 @@ class Verifier:
         that fails, status 1 (its line and the error's message); nothing is raised for
         either.
         """
-        from cosmos.errors import ProgramErrors, SourceError
         from cosmos.lang.compiler import compile_source
 
         try:
@@ -273,7 +282,6 @@ class Verifier:
     def run_plan(self, plan: Any, file: str, lines: int,
                  thresholds: Thresholds = DEFAULT) -> Report:
         """Run a compiled ``plan`` (of a program of ``lines`` lines) from the start."""
-        from cosmos.errors import ExecutionError
         from cosmos.interp.interpreter import Interpreter
 
         loop = self.loop
@@ -295,7 +303,7 @@ class Verifier:
             status, line = FAILED, found[0].line
             reason = found[0].words()
         return Report(file, status, line, reason, None, rows, found, thresholds,
-                      self.servo_rate, loop.t)
+                      self.servo_rate, round(loop.t, 9))
 
     def _rows(self) -> list[LineMargins]:
         """The margins table's rows of the lines that ran."""
@@ -303,19 +311,18 @@ class Verifier:
 
         table = self.margins.table
         period = 1.0 / self.servo_rate
+        ran = (table[:, M.TICKS] > 0.0) | (table[:, M.TRACKING] >= 0.0)  # (or observed)
         rows = []
-        for line in range(1, table.shape[0]):
+        for line in np.flatnonzero(ran[1:]) + 1:
             r = table[line]
             ticks = int(r[M.TICKS])
-            if ticks == 0 and r[M.TRACKING] < 0.0:
-                continue  # (never ran)
             rows.append(LineMargins(
-                line, ticks, ticks * period, float(r[M.TORQUE]), int(r[M.TORQUE_JOINT]),
+                int(line), ticks, ticks * period, float(r[M.TORQUE]), int(r[M.TORQUE_JOINT]),
                 float(r[M.JOINT_MARGIN]), int(r[M.JOINT_MARGIN_JOINT]),
                 _finite(r[M.CLEARANCE]),
                 _finite(r[M.SURFACE]) if r[M.SURFACE_TICKS] > 0 else None,
                 float(r[M.CONTACT]) if r[M.CONTACT] >= 0.0 else None,
-                int(r[M.CAPPED]), float(r[M.SINGULAR]), float(r[M.TRACKING])))
+                int(r[M.CAPPED]), _finite(r[M.SINGULAR]), float(r[M.TRACKING])))
         return rows
 
 
@@ -335,8 +342,6 @@ class _Start:
     """
 
     def __init__(self, loop: Any) -> None:
-        import numpy as np
-
         self.loop = loop
         controller, arm = loop.controller, loop.arm
         self.tool = controller.robot.tool_offset
@@ -345,9 +350,9 @@ class _Start:
         self.simulator = arm._buffer.buffer.copy()
         self.cartesian = loop.setpoint.cartesian.copy()
         self.speed_limit = loop.speed_limit.copy()
+        self.mode = loop.mode
         self.approach_speed = controller.approach_speed
         self.gains = controller.gains
-        self._np = np
 
     def restore(self) -> None:
         """Put the loop back as it was built (the arm at rest at home at t = 0)."""
@@ -362,7 +367,7 @@ class _Start:
         controller.set_source(None)
         controller.set_tool(self.tool)
         arm.set_tool(self.tool)
-        arm.apply_force(self._np.zeros(3))
+        arm.apply_force(np.zeros(3))
         controller._ws.buffer[:] = self.workspace  # posture, gains, the tick's own state
         controller.set_gains(self.gains)
         controller.approach_speed = self.approach_speed
@@ -376,9 +381,7 @@ class _Start:
         arm.reset(self.home)
         loop.setpoint.cartesian[:] = self.cartesian
         loop.setpoint.joints[:] = 0.0
-        from cosmos.control import TaskMode
-
-        loop.mode = TaskMode.POSE
+        loop.mode = self.mode
         loop.ticks = 0
         loop.line = 0
         loop.speed_limit[:] = self.speed_limit
@@ -404,7 +407,8 @@ _TABLE = (("line", "line", 1, "d", None), ("time [s]", "duration", 1, ".3f", Non
 def render(report: Report) -> str:
     """The report as text: a row per line that ran, then the verdict.
 
-    The worst value of each column is marked ``*``, a margin outside its threshold ``!``.
+    The worst value of each column is marked ``*``, a margin outside its threshold ``!``,
+    and the line of a failure ``!`` (in the line column).
     """
     if report.status == BAD_PROGRAM:
         return verdict(report) + "\n"
@@ -423,7 +427,9 @@ def render(report: Report) -> str:
                 line.append("-")
                 continue
             text = format(value * factor, form)
-            if (row.line, name) in bad:
+            if name == "line" and report.status == FAILED and row.line == report.line:
+                text += "!"  # (the line that failed)
+            elif (row.line, name) in bad:
                 text += "!"
             elif largest is not None and value == worst.get(name) and (
                     name != "capped_ticks" or value > 0):
