@@ -183,6 +183,9 @@ def test_the_local_scheduler_leaves_the_retries_of_a_killed_task_to_the_client(c
     assert client.run_on_scheduler(lambda dask_scheduler: dask_scheduler.allowed_failures) \
         == ALLOWED_FAILURES
     assert sorted(client.nthreads().values()) == [1, 1]
+    profiling = client.run(lambda: __import__("dask").config.get(
+        "distributed.worker.profile.enabled"))
+    assert set(profiling.values()) == {False}
 
 
 def test_the_corners_fail_with_their_status_and_line_and_rows_keep_the_variants_order(client):

@@ -55,15 +55,19 @@ def local_cluster(workers: int) -> Any:
     """A :class:`distributed.LocalCluster` of ``workers`` processes of one thread each.
 
     Without the dashboard, its log lines off the terminal, its workers deaf to Ctrl-C
-    (:mod:`cosmos.sweep.local_worker`: the client stops the sweep and closes them), and the
-    scheduler's retries of a task whose worker died left to the client (:data:`KILLS`).
+    (:mod:`cosmos.sweep.local_worker`: the client stops the sweep and closes them), without
+    Dask's statistical profiler, and the scheduler's retries of a task whose worker died left
+    to the client (:data:`KILLS`).
     """
     import logging
 
     import dask
     from distributed import LocalCluster
 
-    with dask.config.set({"distributed.scheduler.allowed-failures": ALLOWED_FAILURES}):
+    with dask.config.set({"distributed.scheduler.allowed-failures": ALLOWED_FAILURES,
+                          # (its sampling thread takes the interpreter's lock every 10 ms
+                          # from the variant's: about 5 % of a variant here)
+                          "distributed.worker.profile.enabled": False}):
         return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                             dashboard_address=None, silence_logs=logging.CRITICAL,
                             scheduler_kwargs={"dashboard_address": ":0"},  # (its /health:
