@@ -415,3 +415,20 @@ def test_the_default_is_a_local_cluster_of_workers_processes(program, tmp_path, 
     assert ": 1 variant in " in out and " on 1 local worker (" in out
     (row,) = read_results(output).rows
     assert (row["x"], row["y"], row["status"]) == (0.5, 0.1, 0)
+
+
+@pytest.mark.skipif(not os.path.exists("/dev/full"), reason="needs /dev/full (a full disk)")
+def test_results_that_cannot_be_written_still_get_their_summary_and_exit_1(
+        client, program, tmp_path, capsys):
+    full = tmp_path / "full.csv"
+    full.symlink_to("/dev/full")
+    assert main(["sweep", str(program), "--set", "x=0.6", "--set", "y=0.2", "--scheduler",
+                 client.scheduler.address, "-o", str(full)]) == 1
+    captured = capsys.readouterr()
+    assert "1 variant in" in captured.out and "1 passed" in captured.out
+    assert f"cannot write '{full}': No space left on device; the rows are lost" in captured.err
+
+
+def test_plot_of_a_missing_results_file_says_so(tmp_path, capsys):
+    assert main(["plot", str(tmp_path / "none.parquet")]) == 2
+    assert "there is no such file" in capsys.readouterr().err

@@ -4,8 +4,9 @@ The command line is checked whole before any worker starts (the settings against
 program's definitions, the ranges, the number of variants, the output's suffix and folder):
 a mistake there exits 2 with its message. Then the cluster: a :class:`distributed.LocalCluster`
 of ``--workers`` processes of one thread each, or the scheduler of ``--scheduler``. The sweep's
-exit status is 0 when every variant passed, 1 when one did not (failed, or no verdict), and
-130 after a Ctrl-C, the rows that finished written all the same.
+exit status is 0 when every variant passed, 1 when one did not (failed, or no verdict) or the
+results could not be written (the summary is printed all the same), and 130 after a Ctrl-C,
+the rows that finished written all the same.
 """
 
 from __future__ import annotations
@@ -73,9 +74,17 @@ def main(args: argparse.Namespace, stdin: TextIO, stdout: TextIO, stderr: TextIO
         run = run_sweep(sweep, client, servo_rate=args.servo_rate, thresholds=thresholds,
                         progress=stderr)
         results = Results.of(sweep, run)
+        unwritten = None
         if output is not None:  # (written before the cluster closes: a stuck close loses none)
-            results.write(output)
-    summary(results, sweep, run, workers, output, stdout)
+            try:
+                results.write(output)
+            except CosmosError as error:
+                unwritten = error
+    summary(results, sweep, run, workers, output if unwritten is None else None, stdout)
+    if unwritten is not None:
+        stderr.write(f"cosmos: error: {unwritten}; the rows are lost, the summary above is "
+                     "what is left\n")
+        return 1
     if run.interrupted:
         return INTERRUPTED
     return 0 if all(row["status"] == 0 for row in results.rows) else 1

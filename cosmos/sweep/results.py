@@ -165,6 +165,9 @@ def read_results(path: str | Path) -> Results:
             reason`` columns).
     """
     path = Path(path)
+    if not path.is_file():
+        raise CosmosError(f"cannot read '{path}': " + ("it is a folder" if path.is_dir() else
+                                                       "there is no such file"))
     try:
         if path.suffix.lower() == ".parquet":
             columns, rows = _read_parquet(path)
