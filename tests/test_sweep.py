@@ -313,7 +313,7 @@ def test_the_summary_counts_names_the_worst_margins_and_the_lines_that_fail_most
         else:
             run.outcomes[index] = (0, None, None, {
                 "peak_torque": 0.5 + x / 10, "peak_torque_line": 4, "least_clearance": y + x,
-                "least_clearance_line": 5, "ticks": 1700, "duration": 1.7})
+                "least_clearance_line": 5, "capped_ticks": 0, "ticks": 1700, "duration": 1.7})
     out = io.StringIO()
     summary(Results.of(sweep, run), sweep, run, "2 local workers", None, out)
     text = out.getvalue()
@@ -325,7 +325,9 @@ def test_the_summary_counts_names_the_worst_margins_and_the_lines_that_fail_most
     assert clearance == ["least_clearance", "0.4", "line", "5", "x=0.4,", "y=0"]
     torque = next(line for line in lines if "peak_torque" in line).split()
     assert torque[:2] == ["peak_torque", "0.58"] and torque[-2:] == ["x=0.8,", "y=0"]  # (first)
-    assert not any("ticks" in line or "duration" in line for line in lines)
+    assert next(line for line in lines if "capped_ticks" in line).split() == \
+        ["capped_ticks", "0", "(every", "variant", "that", "ran)"]
+    assert not any(" ticks" in line or "duration" in line for line in lines)
     assert "    line 4: 2 variants   MOVE TO (x, y, 0.40) IN 1.5 S" in lines
     assert "  errors: the check raised RuntimeError: bug (x=0.6, y=0.4)" in lines
 
@@ -432,3 +434,49 @@ def test_results_that_cannot_be_written_still_get_their_summary_and_exit_1(
 def test_plot_of_a_missing_results_file_says_so(tmp_path, capsys):
     assert main(["plot", str(tmp_path / "none.parquet")]) == 2
     assert "there is no such file" in capsys.readouterr().err
+
+
+def test_ctrl_c_at_the_terminal_stops_the_sweep_and_writes_the_rows_that_finished(program,
+                                                                                  tmp_path):
+    """A real Ctrl-C: SIGINT to the terminal's whole process group, the workers in it."""
+    import pty
+    import select
+    import signal
+    import subprocess
+
+    output = tmp_path / "stopped.parquet"
+    command = [os.path.join(os.path.dirname(sys.executable), "cosmos"), "sweep", str(program),
+               "--set", "x=0.45:0.65:20", "--set", "y=0:0.1:10", "--workers", "1",
+               "-o", str(output)]
+    leader, follower = pty.openpty()
+    process = subprocess.Popen(command, stdin=follower, stdout=follower, stderr=follower,
+                               start_new_session=True, close_fds=True,
+                               preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    os.close(follower)
+    seen, sent = b"", False
+    while True:
+        ready, _, _ = select.select([leader], [], [], 60)
+        if not ready:
+            break
+        try:
+            chunk = os.read(leader, 4096)
+        except OSError:  # (the terminal closed: every process left it)
+            break
+        if not chunk:
+            break
+        seen += chunk
+        if not sent and b"1/200 variants" in seen:  # (the progress line: a row finished)
+            os.killpg(process.pid, signal.SIGINT)
+            sent = True
+    status = process.wait(timeout=60)
+    os.close(leader)
+    text = seen.decode(errors="replace")
+    assert sent, text
+    assert status == 130, text
+    assert "Traceback" not in text and "KeyboardInterrupt" not in text
+    assert "interrupted: the" in text
+    rows = read_results(output).rows
+    assert 1 <= len(rows) < 200
+    assert "of 200 variants" in text and f"results: {output} ({len(rows)} rows)" in text
+    assert [(row["x"], row["y"]) for row in rows] == \
+        sorted((row["x"], row["y"]) for row in rows)  # (in the variants' order)

@@ -259,8 +259,9 @@ def summary(results: Results, sweep: Sweep, run: SweepRun, workers: str,
         for name, value, row in worst:
             where = row.get(f"{name}_line")
             at = f"line {where}" if where else ""
-            stream.write(f"    {name:<{width}}  {_shown(value):>10}  {at:<9}  "
-                         f"{_variant(results, row)}\n")
+            same = all(other.get(name) == value for other in rows if _finite(other.get(name)))
+            variant = "(every variant that ran)" if same and done > 1 else _variant(results, row)
+            stream.write(f"    {name:<{width}}  {_shown(value):>10}  {at:<9}  {variant}\n")
     failing = Counter(row["line"] for row in rows if row["status"] != 0 and row["line"])
     if failing:
         lines = sweep.source.split("\n")
