@@ -431,9 +431,13 @@ def test_results_that_cannot_be_written_still_get_their_summary_and_exit_1(
     assert f"cannot write '{full}': No space left on device; the rows are lost" in captured.err
 
 
-def test_plot_of_a_missing_results_file_says_so(tmp_path, capsys):
+def test_plot_of_a_missing_results_file_or_a_fifo_says_so_without_blocking(tmp_path, capsys):
     assert main(["plot", str(tmp_path / "none.parquet")]) == 2
     assert "there is no such file" in capsys.readouterr().err
+    fifo = tmp_path / "pipe.parquet"
+    os.mkfifo(fifo)
+    assert main(["plot", str(fifo), "-o", str(tmp_path / "map.png")]) == 2
+    assert f"cannot read '{fifo}': it is not a regular file" in capsys.readouterr().err
 
 
 def test_ctrl_c_at_the_terminal_stops_the_sweep_and_writes_the_rows_that_finished(program,

@@ -34,6 +34,8 @@ def is_results(path: str | Path) -> bool:
     path = Path(path)
     if path.suffix.lower() == ".parquet":
         return True
+    if not path.is_file():  # (a FIFO would block the open; a device, a folder: the trace's
+        return False        # reader says what they are)
     try:
         with path.open(encoding="utf-8", errors="replace") as file:
             header = file.readline(65536)

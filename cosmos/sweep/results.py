@@ -166,8 +166,9 @@ def read_results(path: str | Path) -> Results:
     """
     path = Path(path)
     if not path.is_file():
-        raise CosmosError(f"cannot read '{path}': " + ("it is a folder" if path.is_dir() else
-                                                       "there is no such file"))
+        what = "it is a folder" if path.is_dir() else "it is not a regular file" \
+            if path.exists() else "there is no such file"
+        raise CosmosError(f"cannot read '{path}': {what}")
     try:
         if path.suffix.lower() == ".parquet":
             columns, rows = _read_parquet(path)
