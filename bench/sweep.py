@@ -14,8 +14,9 @@ run one variant untimed. Then each round times the three in turn,
 and takes its ratios in the round (a busy minute on this shared machine slows the three of a
 round alike): 2 workers' throughput over 1 worker's (target >= 1.6), and the sweep's
 per-variant overhead on 1 worker over the one-process run (target <= 15 %). Printed: the
-median wall time of each, its variants per second, and the median of the rounds' ratios with
-their range.
+median wall time of each, its variants per second, the median of the rounds' ratios with
+their range, and the part of the overhead that is Dask's own, which the machine's load
+disturbs less: on 1 worker, the sweep's wall time less the time its tasks took on the worker.
 
     python bench/sweep.py [--quick]
 """
@@ -24,13 +25,16 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import statistics
 import subprocess
 import sys
 import time
 from pathlib import Path
 
-from cosmos.sweep.runner import local_cluster, run_sweep
+import cloudpickle
+
+from cosmos.sweep.runner import Outcome, local_cluster, run_sweep, verify_variant
 from cosmos.sweep.variants import Sweep, parse_setting
 
 HERE = Path(__file__).resolve().parent
@@ -73,12 +77,21 @@ def alone(count: int) -> float:
     return time.perf_counter() - start
 
 
+def timed_variant(source: str, file: str, servo_rate: float, thresholds: object) -> Outcome:
+    """:func:`verify_variant`, with the seconds it took on the worker as a margin, ``task_s``."""
+    start = time.perf_counter()
+    status, line, reason, margins = verify_variant(source, file, servo_rate, thresholds)
+    margins["task_s"] = time.perf_counter() - start
+    return status, line, reason, margins
+
+
 class OnCluster:
     """The sweep's runner on a warm LocalCluster of ``workers`` processes."""
 
     def __init__(self, workers: int) -> None:
         from distributed import Client
 
+        self.workers = workers
         self.cluster = local_cluster(workers)
         self.client = Client(self.cluster)
         warm = run_sweep(variants(4 * workers), self.client)  # (each worker's Verifier built)
@@ -87,10 +100,14 @@ class OnCluster:
                                                                 "cosmos_verifiers", {})))
         assert sorted(built.values()) == [1] * workers, built
 
+        self.outside: list[float] = []  # [s] a variant: the sweep's wall less its tasks'
+
     def time(self, sweep: Sweep) -> float:
-        run = run_sweep(sweep, self.client)
+        run = run_sweep(sweep, self.client, task=timed_variant)
         assert len(run.outcomes) == len(sweep)
         assert all(outcome[0] == 0 for outcome in run.outcomes.values())
+        inside = sum(outcome[3]["task_s"] for outcome in run.outcomes.values())
+        self.outside.append((run.wall - inside / self.workers) / len(sweep))
         return run.wall
 
     def close(self) -> None:
@@ -107,8 +124,10 @@ def main() -> None:
         print(f"{alone(options.alone):.6f}")
         return
     logging.getLogger("distributed").setLevel(logging.ERROR)  # (two clusters: one closes first)
+    cloudpickle.register_pickle_by_value(sys.modules[__name__])  # (timed_variant, to workers)
     count, rounds = (8, 2) if options.quick else (16, 5)
     sweep = variants(count)
+    load = os.getloadavg()[0]  # (the machine is shared: 2 workers need 2 idle processors)
     ways = {"one process": OneProcess(), "1 worker": OnCluster(1), "2 workers": OnCluster(2)}
     times: dict[str, list[float]] = {name: [] for name in ways}
     speed_ups, overheads = [], []
@@ -122,7 +141,9 @@ def main() -> None:
         for way in reversed(list(ways.values())):  # (the last made first: the logs' levels)
             if isinstance(way, OnCluster):
                 way.close()
-    print(f"{count} variants of {PROGRAM.name} a round, {rounds} rounds; median wall times")
+    print(f"{count} variants of {PROGRAM.name} a round, {rounds} rounds; median wall times "
+          f"(load average {load:.1f} before, {os.getloadavg()[0]:.1f} after, "
+          f"{os.cpu_count()} processors)")
     for name, values in times.items():
         median = statistics.median(values)
         spread = ", ".join(f"{t:.2f}" for t in values)
@@ -137,6 +158,10 @@ def main() -> None:
           f"(median of the rounds', {100 * min(overheads):+.1f} to "
           f"{100 * max(overheads):+.1f} %; {statistics.median(per_variant):+.1f} ms a variant; "
           f"target <= {100 * TARGETS['overhead']:.0f} %)")
+    outside = statistics.median(ways["1 worker"].outside)  # type: ignore[attr-defined]
+    print(f"  of which Dask's own (1 worker: the sweep's wall time less its tasks' on the "
+          f"worker): {1000 * outside:.1f} ms a variant, "
+          f"{100 * outside * count / statistics.median(times['one process']):.1f} %")
 
 
 if __name__ == "__main__":
