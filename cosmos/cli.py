@@ -33,6 +33,8 @@ from cosmos.errors import (
 OK, FAILED, BAD_PROGRAM = 0, 1, 2
 #: The status of a command stopped by Ctrl-C before a program ran (128 + SIGINT).
 INTERRUPTED = 128 + int(signal.SIGINT)
+#: The output's reader went away (a closed pipe), as a shell reports a process SIGPIPE ended.
+BROKEN_PIPE = 128 + int(signal.SIGPIPE)
 #: Exit status of a run ended by SIGTERM: 128 + its number, as a shell reports it.
 TERMINATED = 128 + int(signal.SIGTERM)
 
@@ -522,6 +524,14 @@ def entry() -> None:
     """Console-script entry point: the process is the command's (see :func:`_loading`)."""
     global _OWN_PROCESS
     _OWN_PROCESS = True
-    status = main()
+    try:
+        status = main()
+        sys.stdout.flush()
+    except BrokenPipeError:
+        # Whoever read the output went away (``cosmos sweep ... | head``): the rest of it is
+        # not wanted, and Python's own flush at exit would fail on it again.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        status = BROKEN_PIPE
     gc.freeze()  # (what is left is freed at exit without the collector going through it)
     sys.exit(status)

@@ -491,3 +491,36 @@ def test_ctrl_c_while_a_program_compiles_is_a_message_not_a_traceback(tmp_path, 
         err = io.StringIO()
         assert main([command, str(path)], stdout=io.StringIO(), stderr=err) == 130
         assert err.getvalue() == "cosmos: interrupted\n"
+
+
+
+def test_a_run_whose_output_pipe_closes_stops_at_the_print_with_the_trace_written(tmp_path):
+    """``cosmos run prog.cos | head -1``: the PRINT that cannot write fails at its line."""
+    path = tmp_path / "talk.cos"
+    path.write_text('MOVE BY (0, 0, 0.01) IN 0.2 S\nREPEAT 100000\n    PRINT "' + "x" * 60
+                    + '"\nEND\n')
+    trace = tmp_path / "talk.csv"
+    process = subprocess.Popen([sys.executable, "-m", "cosmos", "run", str(path), "--trace",
+                                str(trace)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                               cwd=tmp_path)
+    assert process.stdout is not None and process.stderr is not None
+    assert process.stdout.readline().strip() == b"x" * 60
+    process.stdout.close()  # (as head does after its line)
+    err = process.stderr.read().decode()
+    assert process.wait(timeout=120) == 1
+    assert err.startswith(f"{path}:3:5: runtime error: PRINT cannot write to standard output")
+    assert "Traceback" not in err
+    assert read_trace(trace, ["t"])["t"].size >= 200  # the 0.2 s move's ticks, on disk
+
+
+def test_a_command_whose_output_pipe_is_closed_exits_141_without_a_traceback(tmp_path):
+    """The reader gone before the command writes (``cosmos check prog.cos | true``)."""
+    path = tmp_path / "fine.cos"
+    path.write_text("MOVE TO (0.5, 0.1, 0.4) IN 1 S\n")
+    process = subprocess.Popen([sys.executable, "-m", "cosmos", "check", str(path)],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=tmp_path)
+    assert process.stdout is not None and process.stderr is not None
+    process.stdout.close()  # (long before the command has started)
+    err = process.stderr.read().decode()
+    assert process.wait(timeout=120) == 141  # 128 + SIGPIPE, as a shell reports it
+    assert "Traceback" not in err and "Exception ignored" not in err and err == ""
