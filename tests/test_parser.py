@@ -969,3 +969,25 @@ def test_recipes_are_kept_per_shape_of_line() -> None:
     assert not errors and len(items) == 998 and len(parser.recipes) == 2
     assert items[-2].target.components[1] == S.Number(500.0, None, S.Pos(997, 15, 997, 18))
     assert items[-2].duration == S.Number(499.0, "S", S.Pos(997, 31, 997, 36))
+
+
+def test_a_repeated_line_is_built_at_each_of_its_lines() -> None:
+    # The tokens of a line's text are made once and reused: the nodes built from its first
+    # occurrence keep their own line when the text comes again, here and in a later parse.
+    source = "MOVE BY (0, -2, 1) MM IN 3 S\nWAIT 0\nMOVE BY (0, -2, 1) MM IN 3 S\n"
+    first = parse(source).statements
+    again = parse("WAIT 1\n" + source).statements
+    for statements, line in ((first, 1), (first, 3), (again, 2), (again, 4)):
+        move = statements[line - 1]
+        assert move.pos == S.Pos(line, 1, line, 29)
+        assert move.offset.components[1] == S.Number(-2.0, None, S.Pos(line, 13, line, 15))
+        assert move.duration == S.Number(3.0, "S", S.Pos(line, 26, line, 29))
+
+
+def test_blanks_at_the_end_of_a_line_are_no_token() -> None:
+    wait = parse("WAIT 2 S \t \f\r\nHOME   # done  \n").statements
+    assert wait[0] == S.Wait(S.Number(2.0, "S", S.Pos(1, 6, 1, 9)), S.Pos(1, 1, 1, 9))
+    assert wait[1] == S.Home(S.Pos(2, 1, 2, 5))
+    with pytest.raises(CosmosSyntaxError, match="unexpected character") as caught:
+        parse("WAIT 2 \v\n")
+    assert (caught.value.line, caught.value.column) == (1, 8)

@@ -10,8 +10,9 @@ the tokens it reads: two lines whose tokens are of the same kinds (``MOVE BY ( N
 NUMBER , NUMBER )``) parse to trees of one shape. So the parser keeps, for each sequence of
 token kinds Lark has parsed, the sequence of :class:`_ToSyntax` callbacks its tree made (a
 :class:`_Recipe`), and a later line of the same kinds is only cut into tokens (one regular
-expression, :func:`_lex_lines`) and given to those callbacks: Lark parses each shape of line
-once. A recipe is kept only where Lark's own tokens for the line are the ones cut here, so a
+expression, :func:`_lex_line`) and given to those callbacks: Lark parses each shape of line
+once. A line's text is cut once, and its tokens (:class:`_Token`, lighter than Lark's) are
+reused wherever the text recurs, as a program repeats many of its lines. A recipe is kept only where Lark's own tokens for the line are the ones cut here, so a
 line is never read differently from how Lark reads it; every other line goes to Lark.
 
 The grammar reads a program as independent lines. This module then pairs the REPEAT and
@@ -28,6 +29,7 @@ import heapq
 import itertools
 import math
 import re
+import threading
 from bisect import bisect_right
 from collections.abc import Iterator
 from importlib import resources
@@ -171,9 +173,12 @@ def _pos(token: Token) -> S.Pos:
 
 
 def _span(first: Any, last: Any) -> S.Pos:
-    """The span from the start of ``first`` to the end of ``last`` (tokens or nodes)."""
-    start = first if type(first) is Token else first.pos
-    end = last if type(last) is Token else last.pos
+    """The span from the start of ``first`` to the end of ``last`` (tokens or nodes).
+
+    (A token, Lark's or a :class:`_Token`, is a ``str``; a node is not.)
+    """
+    start: Any = first if isinstance(first, str) else first.pos
+    end: Any = last if isinstance(last, str) else last.pos
     return _new_pos((start.line, start.column, end.end_line, end.end_column))  # type: ignore[no-any-return]
 
 
@@ -191,7 +196,7 @@ _ESCAPES = {'"': '"', "\\": "\\", "n": "\n", "t": "\t"}
 _ESCAPE = re.compile(r"\\(.)")
 
 
-def _string(token: Token) -> str:
+def _string(token: Token | _Token) -> str:
     """The text of a string literal, its escapes resolved."""
     body = token[1:-1]
     if "\\" not in body:
@@ -462,7 +467,8 @@ class _ToSyntax(Transformer):
 
     def print(self, keyword: Token, *items_and_commas: Any) -> S.Print:
         items = tuple(
-            _string(item) if isinstance(item, Token) else item for item in items_and_commas[::2]
+            _string(item) if isinstance(item, (Token, _Token)) else item
+            for item in items_and_commas[::2]
         )
         return S.Print(items, _span(keyword, items_and_commas[-1]))
 
@@ -779,8 +785,10 @@ class _Parser:
         self.builder = _ToSyntax()
         self.recipes: dict[tuple[str, ...], _Recipe] = {}  # token kinds -> how to build them
         self.unkept: set[tuple[str, ...]] = set()  # kinds whose line was not cut as Lark cuts it
-        # a line's text -> its tokens and their kinds (None: a line that only Lark can read)
-        self.lexed: dict[str, tuple[tuple[_Cut, ...] | None, tuple[str, ...] | None]] = {}
+        self.lexed: dict[str, _Line] = {}  # a line's text -> its tokens, once cut
+        # The lines' tokens are reused, their line numbers set as each is built: one scan
+        # at a time.
+        self.lock = threading.Lock()
         self.statement_keywords = sorted(
             self.words[name]
             for name in self.lark.parse_interactive("").accepts()
@@ -794,40 +802,42 @@ class _Parser:
         lines go to Lark, a range at a time: at an error, the lines of the range before it
         are parsed again on their own and the scan goes on after it.
         """
+        with self.lock:
+            return self._scan(text)
+
+    def _scan(self, text: _Source) -> tuple[list[_Item], list[CosmosSyntaxError]]:
         items: list[_Item] = []
         errors: list[CosmosSyntaxError] = []
-        lexed, kinds = self.lexed, self.kinds
-        lines: list[tuple[_Cut, ...] | None] = []  # the tokens of each line
-        shapes_of: list[tuple[str, ...] | None] = []  # and their kinds
-        for line_text in text.lines:
-            known = lexed.get(line_text)
-            if known is None:
-                cuts = _lex_line(line_text, kinds)
-                known = lexed[line_text] = (cuts, None if cuts is None else
-                                            tuple(cut[0] for cut in cuts))
-            lines.append(known[0])
-            shapes_of.append(known[1])
-        recipes = self.recipes
+        lexed, kinds, recipes = self.lexed, self.kinds, self.recipes
+        lines = [lexed.get(line_text) or _Line.cut(line_text, kinds, lexed)
+                 for line_text in text.lines]
         count, index = len(lines), 0
         while index < count and len(errors) < MAX_ERRORS:
-            tokens = lines[index]
-            if tokens is not None and not tokens:
+            line = lines[index]
+            tokens = line.tokens
+            if tokens is not None and not tokens:  # blank, or a comment
                 index += 1
                 continue
-            recipe = recipes.get(shapes_of[index]) if tokens is not None else None  # type: ignore[arg-type]
+            recipe = line.recipe
+            if recipe is None and tokens is not None:
+                recipe = line.recipe = recipes.get(line.shape)  # type: ignore[arg-type]
             if recipe is not None:
-                self._build(recipe, _tokens(tokens, index + 1), index + 1, text, items, errors)  # type: ignore[arg-type]
                 index += 1
+                for token in tokens:  # type: ignore[union-attr]
+                    token.line = token.end_line = index
+                try:
+                    items.append(recipe.build(tokens))
+                except _NodeError as exc:
+                    errors.append(text.error(exc.message, exc.pos))
+                    items.extend(_placeholder(text, index))
                 continue
             # A run of lines no recipe builds: up to a line of a shape in the run already,
             # which the run's parse will have made a recipe for.
             shapes: set[tuple[str, ...]] = set()
             end = index
             while end < count:
-                tokens = lines[end]
-                if tokens is not None and tokens:
-                    shape = shapes_of[end]
-                    assert shape is not None
+                shape = lines[end].shape
+                if shape:
                     if shape in recipes or shape in shapes:
                         break
                     if shape not in self.unkept:
@@ -837,7 +847,7 @@ class _Parser:
             index = end
         return items, errors[:MAX_ERRORS]
 
-    def _parse_run(self, text: _Source, first: int, end: int, lines: list[Any],
+    def _parse_run(self, text: _Source, first: int, end: int, lines: list[_Line],
                    items: list[_Item], errors: list[CosmosSyntaxError]) -> None:
         """Parse lines ``first`` to ``end`` (exclusive, from 1) with Lark; keep their recipes."""
         work: list[tuple[int, int] | CosmosSyntaxError] = [
@@ -862,9 +872,9 @@ class _Parser:
                 if isinstance(statement, Tree):
                     recipe, tokens = _Recipe.of(statement, self.builder)
                     line = cast(int, tokens[0].line)
-                    mine = lines[line - 1]
+                    mine = lines[line - 1].tokens
                     shape = tuple(t.type for t in tokens)
-                    if mine is not None and [cut[:3] for cut in mine] == [
+                    if mine is not None and [(t.type, t.value, t.column) for t in mine] == [
                             (t.type, t.value, t.column) for t in tokens]:
                         self.recipes[shape] = recipe
                     else:
@@ -1110,72 +1120,100 @@ def _leaves(tree: Tree) -> Iterator[Token]:
                 yield child
 
 
-# One token of a line, as _lex_line cuts it: a kind as Lark names it, its text, its columns.
-_Cut = tuple[str, str, int, int]  # kind, text, column, end column (from 1, end exclusive)
+class _Token(str):
+    """A token cut by :func:`_lex_line`: what the callbacks read of a Lark token, and no more.
 
+    Made once for each distinct text of a line (a program repeats many of its lines) and
+    reused wherever that text recurs: ``line`` and ``end_line`` are set as each line is
+    built. The callbacks keep no token, only its text and positions, so a node built from
+    an earlier line does not change when its tokens are reused.
+    """
+
+    __slots__ = ("type", "value", "line", "column", "end_line", "end_column")
+
+    type: str
+    value: str
+    line: int
+    column: int
+    end_line: int
+    end_column: int
+
+
+class _Line:
+    """One distinct text of a line: its tokens, their kinds, and the recipe of that shape.
+
+    ``tokens`` is None for a line that only Lark can read (a character no token starts
+    with), and empty for a blank line; ``recipe`` is filled when a recipe for ``shape`` is
+    first found.
+    """
+
+    __slots__ = ("tokens", "shape", "recipe")
+
+    def __init__(self, tokens: tuple[_Token, ...] | None) -> None:
+        self.tokens = tokens
+        self.shape = None if tokens is None else tuple([token.type for token in tokens])
+        self.recipe: _Recipe | None = None
+
+    @classmethod
+    def cut(cls, text: str, kinds: dict[str, str], lexed: dict[str, _Line]) -> _Line:
+        """The line of a text met for the first time, kept in ``lexed``."""
+        line = lexed[text] = cls(_lex_line(text, kinds))
+        return line
+
+
+# A unit may follow a number or a closing parenthesis (as the grammar's UNIT terminal): it
+# is cut with it, the longest spelling first, and not where it starts a longer word.
+_UNIT = r"(?:([ \t\f\r]*)((?i:mm/s|m/s|n/mm|n/m|mm|cm|deg|rad|ms|m|s|n)(?![A-Za-z0-9_])))?"
+# Each match is the blanks before a token, and the token: a number or ')' (each with the
+# blanks and the unit after it), a word, a string or a mark (``other``), a comment, or a
+# character no token starts with. Only blanks at the end of a line are in no match.
 _LEX = re.compile(r"""
-    [ \t\f\r]* (?:
-      (?P<NUMBER>(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?)
-    | (?P<word>[A-Za-z_][A-Za-z0-9_]*)
-    | (?P<STRING>"(?:[^"\\]|\\.)*")
-    | (?P<mark>[(),=+\-*/>])
-    | (?P<comment>\#.*) | (?P<end>$) )
-""", re.VERBOSE | re.ASCII)
-# A unit may follow a number or a closing parenthesis (as the grammar's UNIT terminal).
-_LEX_UNIT = re.compile(r"(?:mm/s|m/s|n/mm|n/m|mm|cm|deg|rad|ms|m|s|n)(?![A-Za-z0-9_])",
-                       re.IGNORECASE | re.ASCII)
+    ([ \t\f\r]*) (?:
+      ((?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?)""" + _UNIT + r"""
+    | (\))""" + _UNIT + r"""
+    | ([A-Za-z_][A-Za-z0-9_]*|"(?:[^"\\]|\\.)*"|[(,=+\-*/>])
+    | (\#.*) | ([^ \t\f\r]) )
+""", re.VERBOSE | re.ASCII | re.DOTALL)
 
 
-def _lex_line(text: str, kinds: dict[str, str]) -> tuple[_Cut, ...] | None:
+def _lex_line(text: str, kinds: dict[str, str]) -> tuple[_Token, ...] | None:
     """The tokens of one line (without its newline), kinds named as Lark's.
 
     None for a line holding a character no token starts with: Lark will say what is wrong.
+    The regular expression finds every token of the line in one call
+    (:meth:`re.Pattern.findall`, the blanks before each with it, so that the columns
+    follow from the lengths); the loop only names their kinds and makes the tokens.
     """
-    cuts: list[_Cut] = []
-    unit_match = _LEX_UNIT.match
-    position, size, after_value = 0, len(text), False
-    while True:  # (once, but for a unit of two words, M/S, after which the cut goes on)
-        for found in _LEX.finditer(text, position):
-            group = found.lastgroup
-            start = found.start(group)  # type: ignore[arg-type]
-            if start != position and text[position:start].strip(" \t\f\r"):
-                return None  # something between two tokens that starts none
-            end = position = found.end()
-            if group == "word":
-                unit = unit_match(text, start) if after_value else None
-                after_value = False
-                if unit is not None:
-                    cuts.append(("UNIT", unit.group(), start + 1, unit.end() + 1))
-                    if unit.end() != end:  # the unit reaches past the word: cut on after it
-                        position = unit.end()
-                        break
-                    continue
-                word = found.group(group)
-                cuts.append((kinds.get(word.upper(), "NAME"), word, start + 1, end + 1))
-            elif group == "mark":
-                mark = found.group(group)
-                cuts.append((kinds[mark], mark, start + 1, end + 1))
-                after_value = mark == ")"
-            elif group == "NUMBER" or group == "STRING":
-                cuts.append((group, found.group(group), start + 1, end + 1))
-                after_value = group == "NUMBER"
-            else:  # a comment, or the end of the line
-                return tuple(cuts) if end == size or group == "comment" else None
-        else:
-            return tuple(cuts) if position == size else None
-
-
-def _tokens(cuts: tuple[_Cut, ...], line: int) -> list[Token]:
-    """Lark tokens for the cuts of one line (from 1); their offsets in the text are not kept."""
     tokens = []
     new = str.__new__
-    for kind, value, column, end_column in cuts:
-        token = new(Token, value)
-        token.type, token.value, token.start_pos, token.end_pos = kind, value, 0, 0
-        token.line, token.column, token.end_line, token.end_column = \
-            line, column, line, end_column
+    column = 1
+    for (blanks, number, number_blanks, number_unit, rpar, rpar_blanks, rpar_unit, other,
+         _comment, bad) in _LEX.findall(text):
+        column += len(blanks)
+        if other:  # a keyword or a mark by its terminal's name, else a string or a name
+            value = other
+            kind = kinds.get(other.upper()) or ("STRING" if other[0] == '"' else "NAME")
+        elif number or rpar:
+            value = number or rpar
+            kind = "NUMBER" if number else kinds[rpar]
+            unit = number_unit or rpar_unit
+            if unit:
+                token = new(_Token, value)
+                end = column + len(value)
+                token.type, token.value, token.column, token.end_column = kind, value, column, end
+                tokens.append(token)
+                column = end + len(number_blanks or rpar_blanks)
+                value, kind = unit, "UNIT"
+        elif bad:
+            return None
+        else:  # a comment: the rest of the line
+            break
+        token = new(_Token, value)
+        end = column + len(value)
+        token.type, token.value, token.column, token.end_column = kind, value, column, end
         tokens.append(token)
-    return tokens
+        column = end
+    return tuple(tokens)
 
 
 @functools.cache
