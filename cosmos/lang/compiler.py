@@ -373,9 +373,10 @@ class Compiler:
     # -- errors and locations -------------------------------------------------------------
     def location(self, pos: S.Pos) -> SourceLocation:
         """The source location of ``pos``, with its line's text for the caret."""
-        text = self.lines[pos.line - 1] if 0 < pos.line <= len(self.lines) else ""
-        end = pos.end_column if pos.end_line == pos.line else len(text) + 1
-        return SourceLocation(self.program.file, pos.line, pos.column, end, text)
+        line, lines = pos.line, self.lines
+        text = lines[line - 1] if 0 < line <= len(lines) else ""
+        end = pos.end_column if pos.end_line == line else len(text) + 1
+        return SourceLocation(self.program.file, line, pos.column, end, text)
 
     def _error(self, message: str, pos: S.Pos) -> CompileError:
         if self._calls:
@@ -543,13 +544,16 @@ class Compiler:
 
     def _eval_Vector(self, expr: S.Vector) -> Val:
         components = expr.components
-        if all(type(c) is S.Number and c.unit is None for c in components):
-            # The common case, (0.5, 0, 0.4) MM: plain numbers, one unit or none.
-            values = tuple([c.value for c in components])  # type: ignore[union-attr]
+        numbers = []
+        for c in components:
+            if type(c) is not S.Number or c.unit is not None:
+                break
+            numbers.append(c.value)
+        else:  # the common case, (0.5, 0, 0.4) MM: plain numbers, one unit or none
             if expr.unit is None:
-                return Val(len(components), None, values, None, expr.pos)
+                return Val(len(numbers), None, tuple(numbers), None, expr.pos)
             kind, factor = self._unit(expr.unit, expr.pos)
-            return Val(len(components), kind, tuple([v * factor for v in values]), None,
+            return Val(len(numbers), kind, tuple([v * factor for v in numbers]), None,
                        expr.pos, expr.unit)
         parts = [self.value(c) for c in components]
         for part in parts:
@@ -1013,14 +1017,16 @@ class Compiler:
         if tooled and not free and orientation is not None:
             rotation = self._rotation(orientation)
         complete = rotation is not None or free or not tooled
-        points: list[Vec] = [v for v in vias if isinstance(v, tuple)]
+        points: list[Vec] = [v for v in vias if isinstance(v, tuple)] if vias else []
         complete &= len(points) == len(vias)
         if isinstance(goal, tuple):
             points.append(goal)
         else:
             complete = False
+        workspace, obstacles, surfaces = self.workspace, self.obstacles, self.surfaces
         for point in points:
-            problem = self._reach_problem(point, rotation)
+            problem = workspace.wrist_problem(point) if not tooled else \
+                workspace.pose_problem(point, rotation, self.tool)
             if problem:
                 hint = ""
                 if in_mm is not None and point is goal and not self._reach_problem(
@@ -1028,15 +1034,19 @@ class Compiler:
                     hint = " (lengths without a unit are metres; did you mean MM?)"
                 raise self._error(f"target {self._show(point)} is out of reach: {problem}"
                                   f"{hint}", st.pos)
-            self._check_obstacles(point, st)
-            if not guarded:
+            if obstacles:
+                self._check_obstacles(point, st)
+            if surfaces and not guarded:
                 self._check_surfaces(point, st)
         if self.position is not None and isinstance(goal, tuple) and not vias:
             self._check_line(self.position, goal, st)
         return complete
 
     def _reach_problem(self, point: Vec, rotation: V.Matrix | None) -> str | None:
-        """Why the tool cannot reach ``point`` (with ``rotation`` if known), or None."""
+        """Why the tool cannot reach ``point`` (with ``rotation`` if known), or None.
+
+        (:meth:`_check_path` asks the workspace the same, without the call.)
+        """
         if not any(self.tool):
             return self.workspace.wrist_problem(point)
         return self.workspace.pose_problem(point, rotation, self.tool)

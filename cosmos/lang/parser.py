@@ -6,14 +6,15 @@ cached by Lark in the temporary directory), and the callbacks of :class:`_ToSynt
 parse tree into the nodes of :mod:`cosmos.lang.syntax`.
 
 Every line is a statement of its own, and an LALR parser's moves depend only on the kinds of
-the tokens it reads: two lines whose tokens are of the same kinds (``MOVE BY ( NUMBER ,
-NUMBER , NUMBER )``) parse to trees of one shape. So the parser keeps, for each sequence of
-token kinds Lark has parsed, the sequence of :class:`_ToSyntax` callbacks its tree made (a
-:class:`_Recipe`), and a later line of the same kinds is only cut into tokens (one regular
-expression, :func:`_lex_line`) and given to those callbacks: Lark parses each shape of line
-once. A line's text is cut once, and its tokens (:class:`_Token`, lighter than Lark's) are
-reused wherever the text recurs, as a program repeats many of its lines. A recipe is kept only where Lark's own tokens for the line are the ones cut here, so a
-line is never read differently from how Lark reads it; every other line goes to Lark.
+the tokens it reads: two lines whose tokens are of the same kinds
+(``MOVE BY ( NUMBER , NUMBER , NUMBER )``) parse to trees of one shape. So the parser keeps,
+for each sequence of token kinds Lark has parsed, the sequence of :class:`_ToSyntax` callbacks
+its tree made (a :class:`_Recipe`), and a later line of the same kinds is only cut into tokens
+(one regular expression, :func:`_lex_line`) and given to those callbacks: Lark parses each
+shape of line once. A line's text is cut once, and its tokens (:class:`_Token`, lighter than
+Lark's) are reused wherever the text recurs, as a program repeats many of its lines. A recipe
+is kept only where Lark's own tokens for the line are the ones cut here, so a line is never
+read differently from how Lark reads it; every other line goes to Lark.
 
 The grammar reads a program as independent lines. This module then pairs the REPEAT and
 DEFINE lines with their END lines, and, after a syntax error, resumes at the next line, so
@@ -214,24 +215,29 @@ def _string(token: Token | _Token) -> str:
     return _ESCAPE.sub(resolve, body)
 
 
-def _collect(options: tuple[_Option, ...]) -> dict[str, _Option]:
-    """The options of a statement by keyword; each may appear once, and IN excludes SPEED."""
-    found: dict[str, _Option] = {}
+def _collect(options: tuple[_Option, ...]) -> dict[str, Any]:
+    """The values of a statement's options by keyword; each may appear once, IN not with SPEED."""
+    found: dict[str, Any] = {}
     for option in options:
-        if option.keyword in found:
-            raise _NodeError(f"{option.keyword} is given twice", option.pos)
-        if {option.keyword, *found} >= {"IN", "SPEED"}:
+        keyword = option.keyword
+        if keyword in found:
+            raise _NodeError(f"{keyword} is given twice", option.pos)
+        if _EXCLUDES.get(keyword) in found:
             raise _NodeError("a move takes IN or SPEED, not both", option.pos)
-        found[option.keyword] = option
+        found[keyword] = option.value
     return found
+
+
+#: An option and the one it excludes.
+_EXCLUDES = {"IN": "SPEED", "SPEED": "IN"}
 
 
 def _surface(node: Any, surface: Token, name: Token, first: S.Expr, second: S.Expr,
              options: tuple[_Option, ...]) -> Any:
     """A SURFACE PLANE or SPHERE: its two parts, then STIFFNESS and FRICTION in any order."""
     found = _collect(options)
-    return node(name.value, first, second, _value(found.get("STIFFNESS")),
-                _value(found.get("FRICTION")), _span(surface, options[-1] if options else second))
+    return node(name.value, first, second, found.get("STIFFNESS"), found.get("FRICTION"),
+                _span(surface, options[-1] if options else second))
 
 
 @v_args(inline=True)
@@ -268,19 +274,18 @@ class _ToSyntax(Transformer):
         found = _collect(options)
         return S.MoveTo(
             target,
-            _value(found.get("ORIENT")),
-            _value(found.get("IN")),
-            _value(found.get("SPEED")),
-            _value(found.get("VIA")) or (),
+            found.get("ORIENT"),
+            found.get("IN"),
+            found.get("SPEED"),
+            found.get("VIA") or (),
             _span(move, options[-1] if options else target),
-            _value(found.get("UNTIL")),
+            found.get("UNTIL"),
         )
 
     def move_by(self, move: Token, _by: Token, offset: S.Expr, *options: _Option) -> S.MoveBy:
         found = _collect(options)
         span = _span(move, options[-1] if options else offset)
-        return S.MoveBy(offset, _value(found.get("IN")), _value(found.get("SPEED")), span,
-                        _value(found.get("UNTIL")))
+        return S.MoveBy(offset, found.get("IN"), found.get("SPEED"), span, found.get("UNTIL"))
 
     def until_option(self, keyword: Token, condition: S.Until) -> _Option:
         until = S.Until(condition.threshold, condition.along, _span(keyword, condition))
@@ -445,7 +450,7 @@ class _ToSyntax(Transformer):
         orientation = rest[0] if rest and not isinstance(rest[0], _Option) else None
         found = _collect(rest[1:] if orientation is not None else rest)
         return S.SurfaceBox(name.value, center, size, orientation,
-                            _value(found.get("STIFFNESS")), _value(found.get("FRICTION")),
+                            found.get("STIFFNESS"), found.get("FRICTION"),
                             _span(surface, rest[-1] if rest else size))
 
     def press(self, keyword: Token, force: S.Expr, _along: Token, along: S.Expr) -> S.Press:
@@ -487,7 +492,7 @@ class _ToSyntax(Transformer):
         value = float(token)
         if not math.isfinite(value):
             raise _NodeError(f"number '{token}' is too large", _pos(token))
-        end = unit or token
+        end = token if unit is None else unit
         return S.Number(value, None if unit is None else unit.upper(),
                         _new_pos((token.line, token.column, end.end_line, end.end_column)))
 
@@ -527,8 +532,8 @@ def _pair_blocks(
     """
     body: list[S.Stmt] = []
     open_blocks: list[tuple[_BlockOpen, list[S.Stmt]]] = []
-    for item in items:
-        if isinstance(item, _BlockOpen):
+    for item in items:  # (by exact type: a long program has many items, no subclasses)
+        if type(item) is _BlockOpen:
             if len(open_blocks) >= MAX_DEPTH:  # too deep: a line in error, its body left out
                 if len(open_blocks) == MAX_DEPTH:
                     errors.append(text.error(f"blocks nested more than {MAX_DEPTH} deep",
@@ -536,7 +541,7 @@ def _pair_blocks(
                 item = _BlockOpen(item.keyword, None, item.pos)
             open_blocks.append((item, body))
             body = []
-        elif isinstance(item, _BlockEnd):
+        elif type(item) is _BlockEnd:
             if not open_blocks:
                 errors.append(text.error("unbalanced END: no REPEAT or DEFINE is open", item.pos))
                 continue
@@ -545,7 +550,7 @@ def _pair_blocks(
                 outer.append(_block(opening, tuple(body), item.pos))
             body = outer
         else:
-            body.append(item)
+            body.append(item)  # type: ignore[arg-type]
     for opening, _ in open_blocks:
         message = f"{opening.keyword} at line {opening.pos.line} has no END"
         errors.append(text.error(message, opening.pos))
@@ -1161,16 +1166,15 @@ class _Line:
         return line
 
 
-# A unit may follow a number or a closing parenthesis (as the grammar's UNIT terminal): it
-# is cut with it, the longest spelling first, and not where it starts a longer word.
-_UNIT = r"(?:([ \t\f\r]*)((?i:mm/s|m/s|n/mm|n/m|mm|cm|deg|rad|ms|m|s|n)(?![A-Za-z0-9_])))?"
-# Each match is the blanks before a token, and the token: a number or ')' (each with the
-# blanks and the unit after it), a word, a string or a mark (``other``), a comment, or a
-# character no token starts with. Only blanks at the end of a line are in no match.
+# Each match is the blanks before a token, and the token: a number or ')' (``value``, with
+# the blanks and the unit after it, if one follows), a word, a string or a mark (``other``),
+# a comment, or a character no token starts with. Only blanks at the end of a line are in
+# no match. A unit (as the grammar's UNIT terminal) is cut with what it follows, the longest
+# spelling first, and not where it starts a longer word.
 _LEX = re.compile(r"""
     ([ \t\f\r]*) (?:
-      ((?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?)""" + _UNIT + r"""
-    | (\))""" + _UNIT + r"""
+      ((?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?|\))
+        (?:([ \t\f\r]*)((?i:mm/s|m/s|n/mm|n/m|mm|cm|deg|rad|ms|m|s|n)(?![A-Za-z0-9_])))?
     | ([A-Za-z_][A-Za-z0-9_]*|"(?:[^"\\]|\\.)*"|[(,=+\-*/>])
     | (\#.*) | ([^ \t\f\r]) )
 """, re.VERBOSE | re.ASCII | re.DOTALL)
@@ -1187,22 +1191,20 @@ def _lex_line(text: str, kinds: dict[str, str]) -> tuple[_Token, ...] | None:
     tokens = []
     new = str.__new__
     column = 1
-    for (blanks, number, number_blanks, number_unit, rpar, rpar_blanks, rpar_unit, other,
-         _comment, bad) in _LEX.findall(text):
+    for blanks, value, unit_blanks, unit, other, _comment, bad in _LEX.findall(text):
         column += len(blanks)
-        if other:  # a keyword or a mark by its terminal's name, else a string or a name
-            value = other
-            kind = kinds.get(other.upper()) or ("STRING" if other[0] == '"' else "NAME")
-        elif number or rpar:
-            value = number or rpar
-            kind = "NUMBER" if number else kinds[rpar]
-            unit = number_unit or rpar_unit
+        if other:  # a keyword (as written, or else in capitals) or a mark by its terminal's
+            value = other  # name; else a string or a name
+            kind = kinds.get(other) or kinds.get(other.upper()) or (
+                "STRING" if other[0] == '"' else "NAME")
+        elif value:
+            kind = "NUMBER" if value != ")" else kinds[value]
             if unit:
                 token = new(_Token, value)
                 end = column + len(value)
                 token.type, token.value, token.column, token.end_column = kind, value, column, end
                 tokens.append(token)
-                column = end + len(number_blanks or rpar_blanks)
+                column = end + len(unit_blanks)
                 value, kind = unit, "UNIT"
         elif bad:
             return None
