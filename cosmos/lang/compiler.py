@@ -398,7 +398,9 @@ class Compiler:
         return len(self.errors) >= MAX_ERRORS
 
     def _add(self, step: P.Step) -> None:
-        self._count_steps(1, step.location)
+        if self.executed >= MAX_STEPS:  # one more is too many: _count_steps raises the error
+            self._count_steps(1, step.location)
+        self.executed += 1
         self.steps.append(step)
 
     def _count_steps(self, count: int, where: SourceLocation | S.Pos,
@@ -726,8 +728,9 @@ class Compiler:
             unit = f" (the unit {val.unit} is for {val.kind.value})" if val.unit else ""
             raise self._error(f"{what} must be {kind.article} (units {WORDS[kind]}), found "
                               f"{val.kind.article}{unit}", val.pos)
-        val = self._converted(val, kind)
-        if kind is Kind.LENGTH and val.is_const and shape != -1:
+        if val.kind is None:
+            val = self._converted(val, kind)
+        if kind is Kind.LENGTH and val.deferred is None and shape != -1:
             const = val.const
             largest = abs(const) if type(const) is float else V.largest(const)
             if largest > MAX_LENGTH:

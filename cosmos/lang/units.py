@@ -21,6 +21,10 @@ class Kind(enum.Enum):
     SPEED = "speed"
     STIFFNESS = "stiffness"
 
+    # Hashed by identity, in C: the members are singletons, and Enum's own hash is a Python
+    # call, made each time the compiler looks a kind up in a table.
+    __hash__ = object.__hash__
+
     @property
     def article(self) -> str:
         """``a length``, ``an angle``: for messages."""
