@@ -446,8 +446,8 @@ class Compiler:
         if self.pressing != state.pressing:
             changed.append("the pressing")
         now = self.obstacles
-        if len(now) != len(state.obstacles) or not all(
-                name in now and _close(now[name], row) for name, row in state.obstacles):
+        if (now or state.obstacles) and (len(now) != len(state.obstacles) or not all(
+                name in now and _close(now[name], row) for name, row in state.obstacles)):
             changed.append("the obstacles")
         first: dict[str, Binding | None] = {}
         for name, old in self._writes[state.writes:]:
@@ -1636,7 +1636,7 @@ def compile_source(source: str, file: str, rate: float = 1000.0) -> P.Plan:
         raise ProgramErrors([CompileError(
             "the program has no statements: nothing to run (is it the right file?)",
             SourceLocation(file, 1, 1, None, first))])
-    lines = source_lines(source)
+    lines = source_lines(source) if syntax_errors else []
     unsure = set()
     for error in syntax_errors:
         found = _DEFINES.match(lines[error.line - 1]) if error.line and error.line <= len(
