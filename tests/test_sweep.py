@@ -290,6 +290,9 @@ def test_the_plot_of_results_is_a_map_in_both_colours(client, tmp_path, capsys):
     red = np.all(np.abs(pixels - np.array([0xd6, 0x27, 0x28]) / 255) < 0.02, axis=2)
     assert green.sum() > 2 * red.sum()  # seven green cells, two red
     assert red.sum() > 200
+    # The grid's cells fill the plane between them (out to halfway to their neighbours).
+    assert green.sum() + red.sum() > 0.5 * green.size
+    assert 3.0 < green.sum() / red.sum() < 4.0  # (7 / 2, less the cells' white edges)
 
 
 def test_plot_of_a_file_that_is_neither_is_a_clear_error(tmp_path, capsys):

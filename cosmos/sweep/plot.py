@@ -72,14 +72,16 @@ def plot_results(path: str | Path, output: str | Path) -> Path:
     figure = Figure(figsize=FIGURE_SIZE, dpi=DPI, layout="constrained")
     FigureCanvasAgg(figure)
     axes = figure.subplots()
-    size = _marker_size(cells, axes_names)
-    for verdict, colour in COLOURS.items():
-        points = [point for point, statuses in cells.items() if _verdict(statuses) == verdict]
-        if points:
-            xs = [point[0] for point in points]
-            ys = [point[1] if len(point) > 1 else 0.0 for point in points]
-            axes.scatter(xs, ys, s=size, c=colour, marker="s", edgecolors="white",
-                         linewidths=0.5)
+    if not _draw_grid(axes, cells):  # (random samples, or a grid with holes: markers)
+        size = _marker_size(cells, axes_names)
+        for verdict, colour in COLOURS.items():
+            points = [point for point, statuses in cells.items()
+                      if _verdict(statuses) == verdict]
+            if points:
+                xs = [point[0] for point in points]
+                ys = [point[1] if len(point) > 1 else 0.0 for point in points]
+                axes.scatter(xs, ys, s=size, c=colour, marker="s", edgecolors="white",
+                             linewidths=0.5)
     handles = [Line2D([], [], marker="s", linestyle="", color=colour, markersize=9)
                for colour in COLOURS.values()]
     axes.legend(handles, list(COLOURS), loc="upper left", bbox_to_anchor=(1.01, 1.0),
@@ -98,6 +100,37 @@ def plot_results(path: str | Path, output: str | Path) -> Path:
     axes.margins(0.08)
     _write(figure, output, image_format)
     return output
+
+
+def _draw_grid(axes: Any, cells: dict[tuple[float, ...], list[int]]) -> bool:
+    """Fill the plane with a grid's cells, each out to halfway to its neighbours.
+
+    Only for a full grid over two names (every combination of their values, as ``--set``
+    ranges make); False, drawing nothing, otherwise.
+    """
+    from matplotlib.colors import ListedColormap
+
+    if any(len(point) != 2 for point in cells):
+        return False
+    xs = sorted({point[0] for point in cells})
+    ys = sorted({point[1] for point in cells})
+    if len(xs) < 2 or len(ys) < 2 or len(cells) != len(xs) * len(ys):
+        return False
+    verdicts = list(COLOURS)
+    shade = [[float(verdicts.index(_verdict(cells[x, y]))) for x in xs] for y in ys]
+    axes.pcolormesh(_edges(xs), _edges(ys), shade, cmap=ListedColormap(list(COLOURS.values())),
+                    vmin=-0.5, vmax=len(verdicts) - 0.5, edgecolors="white", linewidth=0.5)
+    if len(xs) <= 12:  # (the values themselves, where they are few enough to read)
+        axes.set_xticks(xs)
+    if len(ys) <= 12:
+        axes.set_yticks(ys)
+    return True
+
+
+def _edges(values: list[float]) -> list[float]:
+    """The cell edges around sorted values: halfway between neighbours, as far out at the ends."""
+    middles = [(a + b) / 2.0 for a, b in zip(values[:-1], values[1:], strict=True)]
+    return [2.0 * values[0] - middles[0], *middles, 2.0 * values[-1] - middles[-1]]
 
 
 def _varied(results: Results) -> list[str]:
