@@ -6,10 +6,14 @@ The servo loop trusts its inputs; these helpers are what makes that safe. Each r
 
 from __future__ import annotations
 
+import os
+import stat
+from pathlib import Path
+
 import numpy as np
 import numpy.typing as npt
 
-from cosmos.errors import ArgumentError
+from cosmos.errors import ArgumentError, CosmosError
 
 
 def _describe(value: object) -> str:
@@ -86,3 +90,27 @@ def within(name: str, value: np.ndarray, lower: np.ndarray, upper: np.ndarray,
         )
         raise ArgumentError(name, "values inside the limits", parts)
     return value
+
+
+def writable_file(output: Path) -> os.stat_result | None:
+    """Check that a file can be written at ``output``; its status, or None if it is new.
+
+    Raises:
+        CosmosError: the path cannot be looked at, it is a folder, or (for a new file) its
+            folder is missing or not writable.
+    """
+    try:
+        status = output.stat()
+    except FileNotFoundError:
+        folder = output.parent
+        if not folder.is_dir():
+            raise CosmosError(f"cannot write '{output}': there is no folder '{folder}'") from None
+        if not os.access(folder, os.W_OK | os.X_OK):
+            raise CosmosError(f"cannot write '{output}': the folder '{folder}' is not "
+                              "writable") from None
+        return None
+    except OSError as error:
+        raise CosmosError(f"cannot write '{output}': {error.strerror or error}") from None
+    if stat.S_ISDIR(status.st_mode):
+        raise CosmosError(f"cannot write '{output}': it is a folder")
+    return status

@@ -27,6 +27,7 @@ from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
+from cosmos import _checks
 from cosmos.errors import CosmosError
 from cosmos.observers.trace import (
     CONTACT_COLUMNS,
@@ -133,21 +134,9 @@ def _check_output(trace: Path, output: Path) -> str:
     if image_format not in formats:
         raise CosmosError(f"cannot write '{output}': '{output.suffix}' is not an image format "
                           f"(the suffix chooses one of {', '.join(sorted(formats))})")
-    try:
-        status = output.stat()
-    except FileNotFoundError:
-        status = None
-    except OSError as error:
-        raise CosmosError(f"cannot write '{output}': {error.strerror or error}") from None
+    status = _checks.writable_file(output)
     if status is None:
-        folder = output.parent
-        if not folder.is_dir():
-            raise CosmosError(f"cannot write '{output}': there is no folder '{folder}'")
-        if not os.access(folder, os.W_OK | os.X_OK):
-            raise CosmosError(f"cannot write '{output}': the folder '{folder}' is not writable")
         return image_format
-    if stat.S_ISDIR(status.st_mode):
-        raise CosmosError(f"cannot write '{output}': it is a folder")
     if not (stat.S_ISREG(status.st_mode) or stat.S_ISCHR(status.st_mode)):
         raise CosmosError(f"cannot write '{output}': it is not a regular file")  # (a pipe)
     if trace.exists() and os.path.samefile(trace, output):

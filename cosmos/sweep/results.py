@@ -12,12 +12,12 @@ from __future__ import annotations
 
 import csv
 import math
-import os
 from collections import Counter
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any, TextIO
 
+from cosmos import _checks
 from cosmos.errors import CosmosError
 from cosmos.sweep.runner import ERROR, SweepRun
 from cosmos.sweep.variants import Sweep
@@ -147,13 +147,7 @@ def check_output(path: str) -> Path:
     if output.suffix.lower() not in FORMATS:
         raise CosmosError(f"cannot write '{path}': the results are written as .parquet or "
                           f".csv (the suffix chooses), not '{output.suffix or 'no suffix'}'")
-    if output.is_dir():
-        raise CosmosError(f"cannot write '{path}': it is a folder")
-    folder = output.parent
-    if not folder.is_dir():
-        raise CosmosError(f"cannot write '{path}': there is no folder '{folder}'")
-    if not os.access(folder, os.W_OK | os.X_OK):
-        raise CosmosError(f"cannot write '{path}': the folder '{folder}' is not writable")
+    _checks.writable_file(output)
     return output
 
 
