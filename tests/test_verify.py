@@ -96,16 +96,21 @@ def trace_margins(path: Path) -> dict[int, dict[str, float]]:
     return found
 
 
-def test_check_simulate_agrees_with_the_trace_of_cosmos_run(tmp_path: Path) -> None:
-    program = tmp_path / "avoid.cos"
-    program.write_text(AVOIDING)
-    trace = tmp_path / "avoid.csv"
+def run_and_simulate(tmp_path: Path, source: str) -> tuple[dict, dict, dict]:
+    """``cosmos run --trace`` and ``check --simulate --json`` of one program (both exit 0):
+    the report, its rows by line, and the margins found in the trace."""
+    program = tmp_path / "program.cos"
+    program.write_text(source)
+    trace = tmp_path / "program.csv"
     assert main(["run", str(program), "--trace", str(trace)], stdout=io.StringIO()) == 0
     status, out, _ = simulate(str(program), "--json")
     assert status == 0
     report = json.loads(out)
-    expected = trace_margins(trace)
-    rows = {row["line"]: row for row in report["lines"]}
+    return report, {row["line"]: row for row in report["lines"]}, trace_margins(trace)
+
+
+def test_check_simulate_agrees_with_the_trace_of_cosmos_run(tmp_path: Path) -> None:
+    report, rows, expected = run_and_simulate(tmp_path, AVOIDING)
     assert sorted(rows) == sorted(expected) == [2, 3, 4]
     for line, margins in expected.items():
         row = rows[line]
@@ -126,14 +131,7 @@ def test_check_simulate_agrees_with_the_trace_of_cosmos_run(tmp_path: Path) -> N
 
 
 def test_surface_margin_and_contact_force_agree_with_the_trace(tmp_path: Path) -> None:
-    program = tmp_path / "touch.cos"
-    program.write_text(TOUCHING)
-    trace = tmp_path / "touch.csv"
-    assert main(["run", str(program), "--trace", str(trace)], stdout=io.StringIO()) == 0
-    status, out, _ = simulate(str(program), "--json")
-    assert status == 0
-    rows = {row["line"]: row for row in json.loads(out)["lines"]}
-    expected = trace_margins(trace)
+    _, rows, expected = run_and_simulate(tmp_path, TOUCHING)
     assert rows[2]["least_surface_margin"] is None  # (no surface yet)
     # Line 4 moves the tool to 2 cm over the table: its least height over it, from the trace.
     height = expected[4]["z"] - 0.25
