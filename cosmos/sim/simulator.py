@@ -452,23 +452,16 @@ class Simulator:
         model, data, q, dq, state = self._arrays
         dt, max_rate, integrate, aba = self.dt, self.max_rate, self._integrate, pin.aba
         drive = self._drive
-        if not self._surface_names:
-            for _ in self._substeps:
-                if not integrate(state, aba(model, data, q, dq, drive, _WORLD), dt, max_rate):
-                    self._blown_up(drive)
-            self.t += self.period
-            return
-        for _ in self._substeps_before_last:
+        surfaces = bool(self._surface_names)
+        for _ in self._substeps_before_last if surfaces else self._substeps:
             if not integrate(state, aba(model, data, q, dq, drive, _WORLD), dt, max_rate):
                 self._blown_up(drive)
-        # (the arguments are built by the surface's _resense; BLOWN_UP has every bit set)
-        found = self._advance(aba(model, data, q, dq, drive, _WORLD), *self._kernel_args)  # type: ignore[misc]
-        if found & _COLLIDING:
+        if surfaces:  # (the arguments are built by the surface's _resense)
+            found = self._advance(aba(model, data, q, dq, drive, _WORLD), *self._kernel_args)  # type: ignore[misc]
             if found == _contact.BLOWN_UP:
                 self._blown_up(drive)
-            self._sense(found)
-        elif self.collision is not None:
-            self.collision = None
+            if found & _COLLIDING or self.collision is not None:
+                self._sense(found)
         self.t += self.period
 
     def _take_command(self, tau: np.ndarray) -> None:
