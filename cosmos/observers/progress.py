@@ -15,50 +15,36 @@ if TYPE_CHECKING:
     from cosmos.servo import ServoLoop
 
 
-class Progress:
-    """Shows ``line N | t = 3.42 s | 41x real time`` on ``stream``, if it is a terminal.
+class TerminalLine:
+    """One line of status on a terminal, drawn again in place; nothing off a terminal.
 
     Args:
         stream: where to write (standard error); nothing is written unless it is a tty.
-        interval: wall seconds between updates.
+        interval: wall seconds between updates (:meth:`due`).
+
+    Attributes:
+        enabled: whether ``stream`` is a terminal.
     """
 
-    def __init__(self, stream: TextIO, interval: float = 0.1) -> None:
+    def __init__(self, stream: TextIO, interval: float) -> None:
         self.stream = stream
         self.enabled = bool(getattr(stream, "isatty", lambda: False)())
         self.interval = interval
-        self._start_wall = time.perf_counter()
-        self._start_sim: float | None = None
-        self._next = self._start_wall + interval
+        self._next = time.perf_counter() + interval
         self._shown = False  # the line is on the terminal
         self._text = ""  # what it says (drawn again after a PRINT)
-        self._count = 0
 
-    def on_tick(self, loop: ServoLoop) -> None:
-        """Every 64 ticks, update the line if ``interval`` has passed."""
-        if not self.enabled:
-            return
-        if self._start_sim is None:
-            self._start_sim = loop.t
-        self._count += 1
-        if self._count & 63:
-            return
-        now = time.perf_counter()
+    def due(self, now: float) -> bool:
+        """Whether ``interval`` has passed since the last update (which ``now`` then is)."""
         if now < self._next:
-            return
+            return False
         self._next = now + self.interval
-        factor = (loop.t - self._start_sim) / max(now - self._start_wall, 1e-9)
-        self._text = (f"  line {loop.line:<5d} t = {loop.t:8.3f} s   "
-                      f"{factor:6.1f}x real time ")
+        return True
+
+    def show(self, text: str) -> None:
+        """Draw ``text`` as the line."""
+        self._text = text
         self._draw()
-
-    def sharing(self, stream: TextIO) -> TextIO:
-        """``stream`` (standard output) as the program writes to it while the line is shown.
-
-        Each write first clears the progress line; a write that ends a line is flushed and
-        the progress line drawn again under it. Off a terminal, ``stream`` itself.
-        """
-        return cast(TextIO, _Beside(stream, self)) if self.enabled else stream
 
     def clear(self) -> None:
         """Take the line off the terminal, for now (the next update or a redraw brings it back)."""
@@ -81,6 +67,44 @@ class Progress:
         self.stream.write("\r" + self._text)
         self.stream.flush()
         self._shown = True
+
+
+class Progress(TerminalLine):
+    """Shows ``line N | t = 3.42 s | 41x real time`` on ``stream``, if it is a terminal.
+
+    Args:
+        stream: where to write (standard error); nothing is written unless it is a tty.
+        interval: wall seconds between updates.
+    """
+
+    def __init__(self, stream: TextIO, interval: float = 0.1) -> None:
+        super().__init__(stream, interval)
+        self._start_wall = time.perf_counter()
+        self._start_sim: float | None = None
+        self._count = 0
+
+    def on_tick(self, loop: ServoLoop) -> None:
+        """Every 64 ticks, update the line if ``interval`` has passed."""
+        if not self.enabled:
+            return
+        if self._start_sim is None:
+            self._start_sim = loop.t
+        self._count += 1
+        if self._count & 63:
+            return
+        now = time.perf_counter()
+        if not self.due(now):
+            return
+        factor = (loop.t - self._start_sim) / max(now - self._start_wall, 1e-9)
+        self.show(f"  line {loop.line:<5d} t = {loop.t:8.3f} s   {factor:6.1f}x real time ")
+
+    def sharing(self, stream: TextIO) -> TextIO:
+        """``stream`` (standard output) as the program writes to it while the line is shown.
+
+        Each write first clears the progress line; a write that ends a line is flushed and
+        the progress line drawn again under it. Off a terminal, ``stream`` itself.
+        """
+        return cast(TextIO, _Beside(stream, self)) if self.enabled else stream
 
 
 class _Beside:

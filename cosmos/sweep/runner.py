@@ -14,6 +14,7 @@ a variant that raises is an error row, and so is one whose worker died under it
 
 from __future__ import annotations
 
+import io
 import threading
 import time
 import uuid
@@ -22,6 +23,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, TextIO
 
+from cosmos.observers.progress import TerminalLine
 from cosmos.sweep.variants import Sweep
 
 if TYPE_CHECKING:
@@ -241,43 +243,27 @@ def _outcome(future: Any) -> Outcome:
     return ERROR, None, f"the check raised {type(error).__name__}{detail}", {}
 
 
-class _ProgressLine:
+class _ProgressLine(TerminalLine):
     """``  37/120 variants  31 passed  6 failed  0 errors  4.1/s`` on a terminal."""
 
     def __init__(self, stream: TextIO | None, total: int, interval: float = 0.2) -> None:
-        self.stream = stream if stream is not None and _isatty(stream) else None
+        super().__init__(stream if stream is not None else io.StringIO(), interval)
         self.total = total
-        self.interval = interval
         self._start = time.perf_counter()
-        self._next = 0.0
-        self._width = 0
+        self._next = 0.0  # (the first outcome is drawn at once)
         self._done = self._passed = self._errors = 0
 
     def update(self, outcome: Outcome) -> None:
         """Count one more outcome; redraw when ``interval`` has passed, or at the last."""
-        if self.stream is None:
+        if not self.enabled:
             return
         self._done += 1
         self._passed += outcome[0] == 0
         self._errors += outcome[0] == ERROR
         now = time.perf_counter()
-        if now < self._next and self._done < self.total:
+        if not self.due(now) and self._done < self.total:
             return
-        self._next = now + self.interval
         rate = self._done / max(now - self._start, 1e-9)
-        text = (f"  {self._done}/{self.total} variants  {self._passed} passed  "
-                f"{self._done - self._passed - self._errors} failed  {self._errors} errors  "
-                f"{rate:.1f}/s ")
-        self._width = max(self._width, len(text))
-        self.stream.write("\r" + text)
-        self.stream.flush()
-
-    def close(self) -> None:
-        if self.stream is not None and self._width:
-            self.stream.write("\r" + " " * self._width + "\r")
-            self.stream.flush()
-            self._width = 0
-
-
-def _isatty(stream: TextIO) -> bool:
-    return bool(getattr(stream, "isatty", lambda: False)())
+        self.show(f"  {self._done}/{self.total} variants  {self._passed} passed  "
+                  f"{self._done - self._passed - self._errors} failed  {self._errors} errors  "
+                  f"{rate:.1f}/s ")
