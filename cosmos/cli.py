@@ -156,6 +156,19 @@ def build_parser() -> argparse.ArgumentParser:
     report.add_argument("--samples", type=_count(10, 100_000), default=1000,
                         help="held-out configurations for the errors (default 1000)")
     report.add_argument("--quick", action="store_true", help="leave out the closed loop")
+    study = eedp_commands.add_parser("study", help="the polynomials' and the table's error "
+                                     "against the domain's distance from the elbow's and the "
+                                     "wrist's singularities, for Lambda and its inverse")
+    study.add_argument("--quick", action="store_true", help="two domains, k = 1..4, a few "
+                       "hundred samples (seconds; the full study takes about a minute)")
+    study.add_argument("--samples", type=_count(10, 20_000), default=None,
+                       help="held-out configurations per domain (default 2000; 200 quick)")
+    study.add_argument("--nodes", type=_count(2, 24), default=None,
+                       help="the polynomials' nodes per coordinate of (q4, q5) (default 8; 4 "
+                       "quick)")
+    study.add_argument("--plot", metavar="FILE.png", help="write the plot (error against k, "
+                       "a curve per domain) to exactly this path, its format from its suffix")
+    study.add_argument("--json", action="store_true", help="print the errors as JSON")
     return parser
 
 
@@ -471,6 +484,12 @@ def _eedp(args: argparse.Namespace, stdin: TextIO, stdout: TextIO, stderr: TextI
         return eedp_report.main_fit(args.kind, args.output, args.levels, args.order, args.nodes,
                                     args.gravity_order if args.gravity_order is not None
                                     else eedp_report.GRAVITY_ORDER, stdout)
+    if args.eedp_command == "study":
+        from cosmos import eedp_study
+
+        return eedp_study.main(stdout, quick=args.quick, plot_path=args.plot,
+                               as_json_output=args.json, held_out=args.samples,
+                               nodes=args.nodes)
     eedp_report.report(stdout, samples=args.samples, quick=args.quick)
     return OK
 

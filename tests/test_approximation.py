@@ -69,7 +69,7 @@ def test_an_indefinite_approximated_inertia_is_floored_to_positive_definite():
 
 
 def test_the_table_converges_with_its_levels(robot, held_out):
-    errors = [global_error(A.TableEEDP.fit(robot, levels), held_out) for levels in (3, 5, 7)]
+    errors = [global_error(A.TableEEDP.fit(robot, levels), held_out) for levels in (2, 4, 6)]
     assert errors[0] > errors[1] > errors[2]
     assert errors[2] < 0.7 * errors[0]
 

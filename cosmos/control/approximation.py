@@ -30,13 +30,25 @@ distance from the shoulder (the origin of frame R1) to the wrist centre (of R4) 
 vertical component — over samples of :math:`(q_2, q_3)`; the nearest node's polynomial is
 evaluated.
 
+**The reference** is the uncapped EEDPs: the exact computation with the controller's own cap on
+the effective inertia (:data:`REFERENCE_MAX_INERTIA`, 10^5 kg), which over the domain never
+acts (the scaled Lambda's largest eigenvalue there is 250 kg); a sample where it would act is
+refused (:class:`CappedSamples`), so that no fit follows the cap's non-smooth function.
+
 **The domain** is where the programs of this arm work, the wrist in front of the shoulder:
 :math:`q_2 \in [-10, 90]` deg, :math:`q_3 \in [-210, -120]` deg, :math:`q_4 \in [-90, 90]`
-deg and :math:`20 \le |q_5| \le 95` deg. Its edges keep away from where (r0, z0) stop being
+deg and :math:`30 \le |q_5| \le 95` deg. Its edges keep away from where (r0, z0) stop being
 good coordinates or the EEDPs grow without bound: the straight elbow (q3 = -87.31 deg, not
 -90: the forearm's offset a3 tilts it by atan(a3 / d4) = 2.69 deg; a singularity, and where the
 two elbow branches meet at the same (r0, z0)), the wrist above the shoulder (where z0 folds
-over: two q2 give one (r0, z0)) and the wrist singularity (q5 = 0). Outside it, for a tool
+over: two q2 give one (r0, z0)) and the wrist singularity (q5 = 0). The wrist's bound is
+measured (``cosmos eedp study``, docs/eedp.md): Lambda grows as 1 / sin^2 q5 towards q5 = 0
+(its largest scaled eigenvalue over 20000 samples: 395 kg with |q5| >= 20 deg, 250 kg with
+|q5| >= 30 deg, 214 kg with |q5| >= 40 deg; the condition of S J A^-1 J^T S 100, 55 and 47),
+which the blend of the nodes of q5 follows poorly: from |q5| >= 20 to 30 deg Lambda's error
+at k = 3 halves (26 % to 14 %), and beyond it hardly falls (13 % at 40, 14 % at 60 deg).
+Moving the elbow's bound from -120 to -180 deg changes it by under 1 %, so the elbow's is
+kept. Outside it, for a tool
 point other than the flange and for a position-only task, the controller uses the exact EEDPs
 for that tick (and counts it as a fallback).
 """
@@ -51,7 +63,7 @@ import os
 import struct
 import zipfile
 import zlib
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -94,7 +106,7 @@ class Domain:
     q2: tuple[float, float] = (math.radians(-10.0), math.radians(90.0))
     q3: tuple[float, float] = (math.radians(-210.0), math.radians(-120.0))
     q4: tuple[float, float] = (math.radians(-90.0), math.radians(90.0))
-    q5: tuple[float, float] = (math.radians(20.0), math.radians(95.0))  # and its negative
+    q5: tuple[float, float] = (math.radians(30.0), math.radians(95.0))  # and its negative
 
     def __post_init__(self) -> None:
         """Check each ``(lo, hi)``: finite angles, lo < hi, within +-2 pi; 0 < lo for |q5|."""
@@ -146,16 +158,52 @@ def pack(Lambda: np.ndarray, p: np.ndarray, C: np.ndarray) -> np.ndarray:
     return np.concatenate([[Lambda[i, j] for i, j in UPPER], p, C.reshape(-1)])
 
 
+#: The cap [kg] on the effective inertia (scaled units) of the exact EEDPs that the
+#: approximations are fitted to and measured against: the controller's own
+#: (:data:`cosmos.control.controller.MAX_INERTIA`; a test holds them equal). Over the domain
+#: the largest eigenvalue of the scaled Lambda is 250 kg (395 kg down to |q5| = 20 deg), 1/400
+#: of it, so there the cap does not act and these are the uncapped EEDPs; it acts within
+#: about 1.1 deg of the wrist singularity (q5 = 0) and 1.2 deg of the elbow's (q3 = -87.31 deg).
+REFERENCE_MAX_INERTIA = 1e5
+
+
+class CappedSamples(CosmosError):
+    """Samples where the exact EEDPs are capped: a domain that reaches too near a singularity.
+
+    Attributes:
+        count: how many of the samples are capped.
+    """
+
+    def __init__(self, qs: np.ndarray, capped: np.ndarray) -> None:
+        self.count = int(np.count_nonzero(capped))
+        first = np.degrees(qs[int(np.argmax(capped))])
+        super().__init__(
+            f"{self.count} of the {len(qs)} samples are where the inertia cap "
+            f"({REFERENCE_MAX_INERTIA:g} kg) acts, the first at q = "
+            f"({', '.join(f'{v:.1f}' for v in first)}) deg: the domain reaches too near the "
+            "wrist's (q5 = 0) or the elbow's singularity, where the EEDPs grow without bound; "
+            "an approximation is fitted only where they are finite and smooth")
+
+
+def reference(robot: Robot) -> ExactEEDP:
+    """The exact EEDPs of ``robot``'s flange (a copy), with :data:`REFERENCE_MAX_INERTIA`."""
+    flange = robot.copy()
+    flange.set_tool((0.0, 0.0, 0.0))
+    return ExactEEDP(flange, max_inertia=REFERENCE_MAX_INERTIA)
+
+
 def exact_values(robot: Robot, qs: np.ndarray) -> np.ndarray:
-    r"""The exact EEDPs (N, 153) at the configurations ``qs`` (N, 6), for the flange.
+    r"""The exact, uncapped EEDPs (N, 153) at the configurations ``qs`` (N, 6), for the flange.
 
     Each C_ab comes from mu at unit rates: :math:`C_{aa} = \mu(e_a)`,
     :math:`C_{ab} = \mu(e_a + e_b) - C_{aa} - C_{bb}`.
+
+    Raises:
+        CappedSamples: at some of ``qs`` the inertia cap acts (no value is returned).
     """
-    flange = robot.copy()
-    flange.set_tool((0.0, 0.0, 0.0))
-    eedp = ExactEEDP(flange)
+    eedp = reference(robot)
     out = np.empty((len(qs), N_EEDP))
+    capped = np.zeros(len(qs), dtype=bool)
     unit = np.eye(6)
     for k, q in enumerate(qs):
         diagonal = np.empty((6, 6))
@@ -170,8 +218,36 @@ def exact_values(robot: Robot, qs: np.ndarray) -> np.ndarray:
                 eedp.update(q, unit[a] + unit[b])
                 C[n] = eedp.mu - diagonal[a] - diagonal[b]
         eedp.update(q, np.zeros(6))
+        capped[k] = eedp.capped  # (a function of q alone)
         out[k] = pack(eedp.Lambda, eedp.p, C)
+    if capped.any():
+        raise CappedSamples(qs, capped)
     return out
+
+
+def inertia_values(robot: Robot, qs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    r"""Lambda's 21 elements and those of its inverse :math:`J A^{-1} J^T`, (N, 21) each.
+
+    At the configurations ``qs`` (N, 6), for the flange; the elements (i, j), i <= j, of
+    :data:`UPPER`. The inverse stays bounded at a singularity, where Lambda does not.
+
+    Raises:
+        CappedSamples: at some of ``qs`` the inertia cap acts.
+    """
+    eedp = reference(robot)
+    Lam, inverse = np.empty((len(qs), N_LAMBDA)), np.empty((len(qs), N_LAMBDA))
+    capped = np.zeros(len(qs), dtype=bool)
+    rows, cols = np.array(UPPER).T
+    zero = np.zeros(6)
+    for k, q in enumerate(qs):
+        eedp.update(q, zero)
+        capped[k] = eedp.capped
+        J = eedp.J
+        Lam[k] = eedp.Lambda[rows, cols]
+        inverse[k] = (J @ np.linalg.solve(eedp.A, J.T))[rows, cols]
+    if capped.any():
+        raise CappedSamples(qs, capped)
+    return Lam, inverse
 
 
 #: The frames at the shoulder (R1's origin) and at the wrist centre.
@@ -202,6 +278,13 @@ def wrist_coordinates(robot: Robot, qs: np.ndarray) -> np.ndarray:
 #: the task inertia), so that errors of forces and of moments, of masses and of inertias add up.
 SCALE = np.array([1.0, 1.0, 1.0, 0.1, 0.1, 0.1])
 
+#: The weights of Lambda's elements (i, j) of :data:`UPPER` that make them masses [kg]
+#: (:data:`SCALE`), and those of its inverse's, the inverse masses [1/kg].
+LAMBDA_WEIGHTS = np.array([1.0 / (SCALE[i] * SCALE[j]) for i, j in UPPER])
+INVERSE_WEIGHTS = 1.0 / LAMBDA_WEIGHTS
+#: The weights of the 153 EEDPs (Lambda's, then those of the forces p and mu, 1 / SCALE).
+EEDP_WEIGHTS = np.concatenate([LAMBDA_WEIGHTS, 1.0 / SCALE, np.tile(1.0 / SCALE, len(PAIRS))])
+
 
 def relative_errors(approximate: np.ndarray, exact: np.ndarray) -> dict[str, tuple[float, float]]:
     r"""The global relative RMS error and the worst case of each group of EEDPs.
@@ -215,21 +298,84 @@ def relative_errors(approximate: np.ndarray, exact: np.ndarray) -> dict[str, tup
         approximate: approximated EEDPs (N, 153).
         exact: the exact ones (N, 153).
     """
-    inverse = 1.0 / SCALE
-    weights = np.concatenate([
-        [inverse[i] * inverse[j] for i, j in UPPER], inverse, np.tile(inverse, len(PAIRS))])
-    a, x = approximate * weights, exact * weights
-    out = {}
-    for group, part in [*GROUPS.items(), ("all", slice(0, N_EEDP))]:
-        d, v = a[:, part] - x[:, part], x[:, part]
-        per_sample = np.linalg.norm(d, axis=1) / np.maximum(np.linalg.norm(v, axis=1), 1e-300)
-        out[group] = (float(np.sqrt((d**2).sum() / (v**2).sum())), float(per_sample.max()))
-    return out
+    a, x = approximate * EEDP_WEIGHTS, exact * EEDP_WEIGHTS
+    return {group: relative_error(a[:, part], x[:, part])
+            for group, part in [*GROUPS.items(), ("all", slice(0, N_EEDP))]}
+
+
+def relative_error(approximate: np.ndarray, exact: np.ndarray) -> tuple[float, float]:
+    r"""The global relative RMS error and the worst case of values (N, m) in consistent units.
+
+    :math:`\sqrt{\sum_s |a_s - v_s|^2 / \sum_s |v_s|^2}` and :math:`\max_s |a_s - v_s| / |v_s|`.
+    """
+    d = approximate - exact
+    per_sample = np.linalg.norm(d, axis=1) / np.maximum(np.linalg.norm(exact, axis=1), 1e-300)
+    return float(np.sqrt((d**2).sum() / (exact**2).sum())), float(per_sample.max())
 
 
 def monomials(order: int) -> list[tuple[int, int]]:
     """The exponents (i, j) of r0^i z0^j with i + j <= order: (order+1)(order+2)/2 of them."""
     return [(i, j) for i in range(order + 1) for j in range(order + 1 - i)]
+
+
+def fit_nodes(robot: Robot, orders: Sequence[int], nodes: int, domain: Domain,
+              values: Callable[[Robot, np.ndarray], np.ndarray], samples: int | None,
+              rng: np.random.Generator
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[int, np.ndarray]]:
+    r"""Least-squares polynomials in (r0, z0) of each order, at each node of (q4, q5).
+
+    At each of the ``nodes`` x ``nodes`` nodes (:meth:`Domain.axis`), ``samples`` random
+    (q2, q3) of the domain (the same for every order; default: four per coefficient of the
+    highest order, at least 30), and for each order k the coefficients that minimise
+    :math:`\sum_s |V_k(r_s, z_s) c - v_s|^2` over them, in the normalised coordinates of
+    ``scale`` (the range of (r0, z0) over 2000 samples of the domain).
+
+    Args:
+        robot: the arm.
+        orders: the orders k.
+        nodes: nodes per coordinate of (q4, q5).
+        domain: where.
+        values: the exact values (N, m) at configurations (N, 6), e.g. :func:`exact_values`
+            (which refuses a capped sample).
+        samples: samples per node.
+        rng: of the samples.
+
+    Returns:
+        The nodes of q4 and of q5 [rad], ``scale`` [m] and, per order, the coefficients
+        (len(q4), len(q5), (k+1)(k+2)/2, m).
+    """
+    exponents = {k: monomials(k) for k in orders}
+    samples = samples or max(30, 4 * max(len(e) for e in exponents.values()))
+    q4, q5 = domain.axis(2, nodes), domain.axis(3, nodes)
+    rz = wrist_coordinates(robot, domain.sample(2000, rng))
+    scale = np.array([rz[:, 0].min(), rz[:, 0].max(), rz[:, 1].min(), rz[:, 1].max()])
+    fits: dict[int, np.ndarray] = {}
+    for i, a4 in enumerate(q4):
+        for j, a5 in enumerate(q5):
+            qs = domain.sample(samples, rng)
+            qs[:, 3], qs[:, 4] = a4, a5
+            rz = wrist_coordinates(robot, qs)
+            exact = values(robot, qs)
+            for k, e in exponents.items():
+                if k not in fits:
+                    fits[k] = np.empty((len(q4), len(q5), len(e), exact.shape[1]))
+                fits[k][i, j] = np.linalg.lstsq(_vandermonde(rz, scale, e), exact, rcond=None)[0]
+    return q4, q5, scale, fits
+
+
+def evaluate_nodes(qs: np.ndarray, rz: np.ndarray, q4: np.ndarray, q5: np.ndarray,
+                   coefficients: np.ndarray, scale: np.ndarray, order: int, blend: bool = True
+                   ) -> np.ndarray:
+    """The polynomials of :func:`fit_nodes` (any number m of values) at ``qs`` (N, 6), (N, m).
+
+    ``rz`` (N, 2) are the configurations' wrist coordinates; the evaluation is the
+    controller's (the four nodes around (q4, q5) blended, or the nearest one), in float32
+    coefficients as a file stores them.
+    """
+    block = np.ascontiguousarray(coefficients, dtype=np.float32)
+    exponents = np.array(monomials(order), dtype=np.int64)
+    return np.array([_polynomial(q, r, q4, q5, block, scale, exponents, blend)
+                     for q, r in zip(qs, rz, strict=True)])
 
 
 # -- the sources ---------------------------------------------------------------------------
@@ -397,34 +543,15 @@ class PolynomialEEDP(Approximation):
                 it pays to fit them more closely than the others.
         """
         domain = domain or Domain()
-        rng = np.random.default_rng(seed)
-        exponents = monomials(order)
-        g_order = order if gravity_order is None else int(gravity_order)
-        g_exponents = monomials(g_order)
-        samples = samples or max(30, 4 * max(len(exponents), len(g_exponents)))
-        q4, q5 = domain.axis(2, nodes), domain.axis(3, nodes)
-        # The normalisation of (r0, z0): their range over the domain of (q2, q3).
-        probe = domain.sample(2000, rng)
-        rz = wrist_coordinates(robot, probe)
-        scale = np.array([rz[:, 0].min(), rz[:, 0].max(), rz[:, 1].min(), rz[:, 1].max()])
-        coefficients = np.empty((len(q4), len(q5), len(exponents), N_EEDP))
-        gravity = np.empty((len(q4), len(q5), len(g_exponents), N_P))
-        for i, a4 in enumerate(q4):
-            for j, a5 in enumerate(q5):
-                qs = domain.sample(samples, rng)
-                qs[:, 3], qs[:, 4] = a4, a5
-                rz = wrist_coordinates(robot, qs)
-                values = exact_values(robot, qs)
-                V = _vandermonde(rz, scale, exponents)
-                coefficients[i, j] = np.linalg.lstsq(V, values, rcond=None)[0]
-                if g_order != order:
-                    V = _vandermonde(rz, scale, g_exponents)
-                    gravity[i, j] = np.linalg.lstsq(V, values[:, GROUPS["p"]], rcond=None)[0]
+        g_order = order if gravity_order is None else _order("gravity_order", gravity_order)
+        q4, q5, scale, fits = fit_nodes(robot, sorted({order, g_order}), nodes, domain,
+                                        exact_values, samples, np.random.default_rng(seed))
+        coefficients = fits[order]
         if g_order == order:
             return cls(order, q4, q5, coefficients, scale, domain)
         coefficients[:, :, :, GROUPS["p"]] = 0.0  # (not used: the gravity block is)
-        return cls(order, q4, q5, coefficients, scale, domain, gravity=gravity,
-                   gravity_order=g_order)
+        return cls(order, q4, q5, coefficients, scale, domain,
+                   gravity=fits[g_order][..., GROUPS["p"]], gravity_order=g_order)
 
     @property
     def stored(self) -> int:
