@@ -225,6 +225,11 @@ def report(out: TextIO, *, samples: int = 1000, quick: bool = False, levels: int
     out.write(f"EEDPs of the PUMA 560's flange: {A.N_EEDP} (Lambda {A.N_LAMBDA}, p {A.N_P}, "
               f"Coriolis and centrifugal {A.N_MU}), functions of q2..q5; {samples} held-out "
               f"samples of the domain ({time.perf_counter() - start:.1f} s)\n")
+    largest = max(float(np.linalg.eigvalsh(square(row) / np.outer(A.SCALE, A.SCALE)).max())
+                  for row in exact[:, A.GROUPS["Lambda"]])
+    out.write(f"the reference: the exact EEDPs uncapped (the largest eigenvalue of the scaled "
+              f"Lambda at these samples is {largest:.0f} kg; the cap, "
+              f"{A.REFERENCE_MAX_INERTIA:g} kg, acts at none of them nor of the fits')\n")
     sources: list[tuple[str, A.Approximation]] = [
         (f"table, {levels} levels", A.TableEEDP.fit(robot, levels))]
     for k in (1, 2, 3, 4):
@@ -259,6 +264,14 @@ def report(out: TextIO, *, samples: int = 1000, quick: bool = False, levels: int
               + " (the approximated tick still runs the rigid-body kinematics, for J, the "
               "J-dot q-dot term and the null space, and calls three compiled kernels where "
               "the exact tick calls one)\n")
+
+
+def square(upper: np.ndarray) -> np.ndarray:
+    """The symmetric 6 x 6 matrix of the elements (i, j), i <= j, of :data:`A.UPPER`."""
+    M = np.empty((6, 6))
+    for value, (i, j) in zip(upper, A.UPPER, strict=True):
+        M[i, j] = M[j, i] = value
+    return M
 
 
 def _write(out: TextIO, rows: list[Row], exact_us: float, exact_loops: list[Outcome],

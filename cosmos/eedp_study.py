@@ -32,6 +32,7 @@ import numpy as np
 
 from cosmos import _checks
 from cosmos.control import approximation as A
+from cosmos.eedp_report import GRAVITY_ORDER, square, tour_errors
 from cosmos.errors import CosmosError
 from cosmos.robot import Robot, puma560
 
@@ -138,7 +139,7 @@ def study_domain(robot: Robot, elbow_deg: float, wrist_deg: float, settings: Set
     qs = domain.sample(settings.held_out, np.random.default_rng(seed + 1))
     rz = A.wrist_coordinates(robot, qs)
     exact_L, exact_inverse = _split(_inertias(robot, qs))
-    largest = max(float(np.linalg.eigvalsh(_square(row)).max()) for row in exact_L)
+    largest = max(float(np.linalg.eigvalsh(square(row)).max()) for row in exact_L)
     result = Result(elbow_deg, wrist_deg, largest, Errors(), Errors())
     for k in settings.orders:
         L, inverse = _split(A.evaluate_nodes(qs, rz, q4, q5, fits[k], scale, k))
@@ -159,14 +160,6 @@ def study_domain(robot: Robot, elbow_deg: float, wrist_deg: float, settings: Set
         result.Lambda.table[levels] = A.relative_error(L, exact_L)[0]
         result.inverse.table[levels] = A.relative_error(inverse, exact_inverse)[0]
     return result
-
-
-def _square(upper: np.ndarray) -> np.ndarray:
-    """The symmetric 6 x 6 matrix of the elements (i, j), i <= j, of :data:`UPPER`."""
-    M = np.empty((6, 6))
-    for value, (i, j) in zip(upper, A.UPPER, strict=True):
-        M[i, j] = M[j, i] = value
-    return M
 
 
 def study(settings: Settings, robot: Robot | None = None) -> list[Result]:
@@ -198,8 +191,6 @@ def closed_loop(held_out: int, robot: Robot | None = None) -> list[LoopRow]:
     and on :data:`LOOP_DOMAIN_DEG`, and k = 6 on the smaller one; their errors of all 153
     EEDPs at ``held_out`` samples of the smaller domain.
     """
-    from cosmos.eedp_report import GRAVITY_ORDER, tour_errors
-
     robot = robot or puma560()
     small = domain_of(*LOOP_DOMAIN_DEG)
     qs = small.sample(held_out, np.random.default_rng(5))
@@ -298,7 +289,7 @@ def figure(results: list[Result], settings: Settings) -> Figure:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    drawing = Figure(figsize=(11, 4.8), layout="constrained")
+    drawing = Figure(figsize=(13, 4.8), layout="constrained")
     FigureCanvasAgg(drawing)
     colours = dict(zip(settings.elbow, ("tab:red", "tab:orange", "tab:green", "tab:blue"),
                        strict=False))
@@ -323,7 +314,8 @@ def figure(results: list[Result], settings: Settings) -> Figure:
         axes.set_ylabel("global relative RMS error [%]")
         axes.set_title(title)
         axes.grid(True, which="both", alpha=0.3)
-    drawing.axes[0].legend(fontsize=7, title="domain [deg]", title_fontsize=7)
+    drawing.legend(*drawing.axes[0].get_legend_handles_labels(), loc="outside right upper",
+                   fontsize=7, title="domain [deg]", title_fontsize=7)
     drawing.suptitle("PUMA 560, EEDP approximations: error against the domain "
                      "(paper: under 1 % at k = 3, dotted)")
     return drawing

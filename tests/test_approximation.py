@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+import re
 
 import numpy as np
 import pinocchio as pin
@@ -93,7 +94,7 @@ def test_the_polynomials_converge_with_their_nodes(robot, held_out):
 
 
 def test_order_3_on_8x8_nodes_is_within_20_percent_and_beats_the_8_level_table(robot, held_out):
-    """The report's figures (docs/eedp.md): k = 3 about 15 %, the table about 21 %."""
+    """The report's figures (docs/eedp.md): k = 3 about 15 %, the table about 22 %."""
     poly = A.PolynomialEEDP.fit(robot, 3, 8)
     table = A.TableEEDP.fit(robot, 8)
     assert global_error(poly, held_out) < 0.20
@@ -222,6 +223,33 @@ def test_a_higher_order_for_gravity_brings_its_error_down(robot, held_out, poly)
     assert errors[1]["p"][0] < 0.4 * errors[0]["p"][0]
     assert errors[1]["p"][0] < 0.03  # (3 % and less: a static error of a few tenths of a mm)
     assert poly.stored < 1.1 * plain.stored
+
+
+def reported_errors(row: str) -> dict[str, float]:
+    """The global relative RMS errors of a source's row in the report of docs/eedp.md."""
+    from pathlib import Path
+
+    doc = (Path(__file__).parents[1] / "docs" / "eedp.md").read_text(encoding="utf-8")
+    report = doc.split("$ cosmos eedp report\n")[1]
+    line = next(line for line in report.splitlines() if line.startswith(row))
+    cells = [float(x) / 100 for x in re.findall(r"(\d+\.\d+)% \(", line)]
+    return dict(zip(("Lambda", "p", "mu", "all"), cells, strict=True))
+
+
+def test_the_fitted_eedps_at_held_out_samples_match_the_exact_ones_to_the_reported_error(
+        robot, poly):
+    """The report's figures for `cosmos eedp fit poly`'s source, recomputed on 600 other
+    samples (another seed than the report's): within 30 % of themselves, the spread of these
+    figures over sets of 600 (Lambda 13.9-17.6 %, p 1.4-2.2 %, all 11.8-15.6 % over six
+    seeds)."""
+    qs = A.Domain().sample(600, np.random.default_rng(100))
+    exact, rz = A.exact_values(robot, qs), A.wrist_coordinates(robot, qs)
+    approximate = np.array([poly.values(q, r) for q, r in zip(qs, rz, strict=True)])
+    measured = A.relative_errors(approximate, exact)
+    reported = reported_errors(f"poly k=3, gravity k={GRAVITY_ORDER}")
+    for group in ("Lambda", "p", "mu", "all"):
+        assert measured[group][0] == pytest.approx(reported[group], rel=0.3), group
+    assert 0.05 < reported["all"] < 0.30 and reported["p"] < 0.03  # (the row was read)
 
 
 #: Example programs the flange's EEDPs mostly cover (no tool offset, pose tasks), and how far

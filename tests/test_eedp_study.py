@@ -202,7 +202,7 @@ def test_the_studys_figure_has_a_curve_per_domain_on_log_axes(quick):
         assert list(curves[0].get_xdata()) == [1, 2, 3, 4]
         markers = [line for line in axes.get_lines() if line.get_marker() == "s"]
         assert [list(m.get_xdata()) for m in markers] == [[5.0, 6.0, 7.0]] * 4
-    legend = [t.get_text() for t in drawing.axes[0].get_legend().get_texts()]
+    legend = [t.get_text() for t in drawing.legends[0].get_texts()]
     assert legend == [r.name for r in results]
 
 
@@ -216,7 +216,7 @@ def test_cosmos_eedp_study_quick_writes_its_table_and_plot(tmp_path, capsys):
     from matplotlib.image import imread
 
     pixels = imread(image)
-    assert pixels.shape[:2] == (480, 1100)  # 11 x 4.8 in at 100 dpi
+    assert pixels.shape[:2] == (480, 1300)  # 13 x 4.8 in at 100 dpi
     assert image.stat().st_size > 20_000
     drawn = (pixels[..., :3] < 0.9).any(axis=2).mean()
     assert 0.03 < drawn < 0.5  # lines, markers and text on white
