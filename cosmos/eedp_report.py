@@ -227,9 +227,10 @@ def report(out: TextIO, *, samples: int = 1000, quick: bool = False, levels: int
               f"samples of the domain ({time.perf_counter() - start:.1f} s)\n")
     largest = max(float(np.linalg.eigvalsh(square(row) / np.outer(A.SCALE, A.SCALE)).max())
                   for row in exact[:, A.GROUPS["Lambda"]])
-    out.write(f"the reference: the exact EEDPs uncapped (the largest eigenvalue of the scaled "
-              f"Lambda at these samples is {largest:.0f} kg; the cap, "
-              f"{A.REFERENCE_MAX_INERTIA:g} kg, acts at none of them nor of the fits')\n")
+    out.write(f"the reference: the exact EEDPs, uncapped (the largest eigenvalue of the scaled "
+              f"Lambda at these samples is {largest:.0f} kg, under the cap of "
+              f"{A.REFERENCE_MAX_INERTIA:g} kg, and a fit refuses a sample where the cap "
+              "acts)\n")
     sources: list[tuple[str, A.Approximation]] = [
         (f"table, {levels} levels", A.TableEEDP.fit(robot, levels))]
     for k in (1, 2, 3, 4):

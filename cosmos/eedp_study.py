@@ -32,7 +32,7 @@ import numpy as np
 
 from cosmos import _checks
 from cosmos.control import approximation as A
-from cosmos.eedp_report import GRAVITY_ORDER, square, tour_errors
+from cosmos.eedp_report import GRAVITY_ORDER, PAPER, square, tour_errors
 from cosmos.errors import CosmosError
 from cosmos.robot import Robot, puma560
 
@@ -48,8 +48,6 @@ ELBOW_BOUNDS_DEG = (-120.0, -150.0, -180.0)
 WRIST_BOUNDS_DEG = (20.0, 30.0, 40.0, 60.0)
 ORDERS = (1, 2, 3, 4, 5, 6)
 LEVELS = (4, 8, 16)
-#: The paper's figures for k = 3 (section 11): under 1 %, five times the 8-level table.
-PAPER_ERROR, PAPER_RATIO = 0.01, 5.0
 
 
 @dataclass(frozen=True)
@@ -306,7 +304,7 @@ def figure(results: list[Result], settings: Settings) -> Figure:
                       color=colour, marker="o", markersize=3, label=r.name)
             axes.plot(at_table, [100 * e.table[m] for m in settings.levels], "s",
                       color=colour, markersize=4, fillstyle="none")
-        axes.axhline(100 * PAPER_ERROR, color="grey", linestyle=":", linewidth=1)
+        axes.axhline(100 * PAPER["poly_error"], color="grey", linestyle=":", linewidth=1)
         axes.set_yscale("log")
         axes.set_xticks([*orders, *at_table],
                         [*map(str, orders), *(f"T{m}" for m in settings.levels)])
@@ -366,8 +364,8 @@ def main(stdout: TextIO, *, quick: bool = False, plot_path: str | None = None,
 
     The plot's path is checked before the study runs, so that a bad one loses no work.
     """
-    output = Path(plot_path) if plot_path else None
-    image_format = check_output(output) if output else ""
+    output = Path(plot_path) if plot_path is not None else None
+    image_format = check_output(output) if output is not None else ""
     settings = QUICK if quick else Settings()
     if held_out is not None:
         settings = replace(settings, held_out=held_out)
@@ -391,7 +389,7 @@ def main(stdout: TextIO, *, quick: bool = False, plot_path: str | None = None,
         write_table(stdout, results, settings)
         if loop:
             write_loop(stdout, loop, settings.held_out)
-    if output:
+    if output is not None:
         plot(results, settings, output, image_format)
         if not as_json_output:
             stdout.write(f"\nplot: {output}\n")

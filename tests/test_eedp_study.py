@@ -228,6 +228,7 @@ def test_cosmos_eedp_study_quick_writes_its_table_and_plot(tmp_path, capsys):
     (["--nodes", "1"], "argument --nodes: must be 2 to 24, got 1"),
     (["--plot", "NOFOLDER/x.png"], "cannot write 'NOFOLDER/x.png': there is no folder"),
     (["--plot", "FOLDER"], "'' is not an image format"),
+    (["--plot", ""], "'' is not an image format"),
     (["--plot", "FOLDER/x.txt"], "'.txt' is not an image format"),
     (["--plot", "FOLDER.png"], "cannot write 'FOLDER.png': it is a folder"),
     (["--quick", "--frobnicate"], "unrecognized arguments: --frobnicate"),
