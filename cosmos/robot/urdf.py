@@ -1,0 +1,331 @@
+r"""Arms from URDF files: the Franka Panda and the UR5 of ``example-robot-data``, or any serial arm.
+
+:func:`load` returns a :class:`cosmos.robot.Robot`, the kind of object :func:`cosmos.robot.puma560`
+returns: a ``pinocchio.Model`` with a frame ``flange`` and a frame ``tool``, and an
+:class:`UrdfArm` in place of the PUMA's parameter table.
+
+**Reading a file.** Pinocchio's URDF parser builds the model (masses, centres of mass and
+inertia tensors; joint position, velocity and effort limits from each joint's ``<limit>``).
+Then the arm is the chain of joints from the base to the *flange*: the frame named by
+``tool_frame`` (for the Panda ``panda_link8``, for the UR5 ``tool0``; for another file, by
+default the last frame of the file's last joint). Joints off that chain (a gripper's
+fingers) are locked where the model's neutral configuration puts them
+(``pinocchio.buildReducedModel``), so that their links' masses ride with the link they hang
+from. Every joint of the chain must be revolute (a prismatic or a continuous joint, whose
+angle Pinocchio stores as a cosine and a sine, is refused), have a positive effort and
+velocity limit and a range, and carry a body with mass: a file that breaks one of these is
+refused with a :class:`cosmos.errors.CosmosError` naming the joint and what is missing.
+
+**What a URDF does not give**: rotor inertias (URDF has no field for them: the armature is
+zero, as Pinocchio's parser leaves it) and friction (zero). HOME is the arm's rest posture,
+:data:`HOME`; for a file, all zeros, each clipped into its joint's range.
+
+**Capsules** (the links' bodies for obstacle avoidance and contact) are not built for these
+arms yet: their ``capsules`` are empty.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+import numpy.typing as npt
+import pinocchio as pin
+
+from cosmos import _checks
+from cosmos.errors import ArgumentError, CosmosError
+from cosmos.robot.spec import Capsule
+
+if TYPE_CHECKING:
+    from cosmos.robot.model import Robot
+
+#: The arms of ``example-robot-data``: (URDF file under its ``robots`` folder, flange frame).
+ARMS = {
+    "panda": ("panda_description/urdf/panda.urdf", "panda_link8"),
+    "ur5": ("ur_description/urdf/ur5_robot.urdf", "tool0"),
+}
+#: Their rest postures, HOME [deg] (LANGUAGE.md, "Robots (v1)").
+HOME = {
+    "panda": (0.0, -45.0, 0.0, -135.0, 0.0, 90.0, 45.0),
+    "ur5": (0.0, -90.0, 90.0, -90.0, -90.0, 0.0),
+}
+#: The largest URDF file read [bytes]: a description of a serial arm is some tens of KB.
+MAX_FILE_BYTES = 8 * 2**20
+#: The most joints an arm may have.
+MAX_JOINTS = 32
+#: Revolute joints as Pinocchio's URDF parser makes them (an axis of the frame, or another).
+_REVOLUTE = ("JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned")
+
+
+class RobotFileError(CosmosError):
+    """A robot description that cannot be used: says which file and why."""
+
+    def __init__(self, path: str | os.PathLike[str], reason: str) -> None:
+        super().__init__(f"cannot use the robot description '{path}': {reason}")
+        self.path, self.reason = str(path), reason
+
+
+@dataclass(frozen=True)
+class UrdfArm:
+    """What a Robot reads of an arm loaded from a URDF file (the PUMA's is an ``ArmSpec``).
+
+    Attributes:
+        name: the arm's name (``panda``, ``ur5``, or the file's robot name).
+        path: the URDF file.
+        gravity: gravity in the base frame (3,) [m/s^2].
+        joints: the chain's joint names, base first.
+        flange: the URDF frame the flange is at.
+        lower, upper: joint limits (n,) [rad].
+        torque_limit: effort limits (n,) [N m].
+        speed_limit: velocity limits (n,) [rad/s].
+        viscous_friction, coulomb_friction: zeros (n,) and (n, 2): a URDF gives none.
+        postures: named postures (``home``), each (n,) [rad].
+        capsules: the links' bodies (none yet, see the module's description).
+    """
+
+    name: str
+    path: str
+    gravity: np.ndarray
+    joints: tuple[str, ...]
+    flange: str
+    lower: np.ndarray
+    upper: np.ndarray
+    torque_limit: np.ndarray
+    speed_limit: np.ndarray
+    viscous_friction: np.ndarray
+    coulomb_friction: np.ndarray
+    postures: dict[str, np.ndarray]
+    capsules: tuple[Capsule, ...] = field(default=())
+    dh: None = None  # (no DH table: the model is the description)
+
+    @property
+    def nv(self) -> int:
+        """Number of joints."""
+        return len(self.joints)
+
+    def posture(self, name: str) -> np.ndarray:
+        """A named posture (n,) [rad]; the error lists the names that exist."""
+        try:
+            return self.postures[name].copy()
+        except KeyError:
+            known = ", ".join(sorted(self.postures))
+            raise ArgumentError("posture", f"one of {known}", repr(name)) from None
+
+    def check_configuration(self, q: npt.ArrayLike, name: str = "q") -> np.ndarray:
+        """Return ``q`` as joint angles (n,) [rad], checked for shape, NaN and the limits."""
+        return _checks.within(name, _checks.vector(name, q, self.nv), self.lower, self.upper)
+
+
+def robots_folder() -> Path:
+    """The ``robots`` folder of the installed ``example-robot-data`` package."""
+    from importlib import metadata
+
+    try:
+        distribution = metadata.distribution("example-robot-data")
+    except metadata.PackageNotFoundError:
+        raise CosmosError("the package example-robot-data, which holds the Panda's and the "
+                          "UR5's descriptions, is not installed") from None
+    folder = Path(str(distribution.locate_file("cmeel.prefix/share/example-robot-data/robots")))
+    if not folder.is_dir():
+        raise CosmosError(f"example-robot-data is installed but has no robots folder at "
+                          f"{folder}")
+    return folder
+
+
+def package_dirs() -> list[str]:
+    """Where ``package://example-robot-data/...`` mesh paths resolve (for the visual model)."""
+    return [str(robots_folder().parent.parent)]
+
+
+def load(name_or_path: str | os.PathLike[str], tool_frame: str | None = None,
+         tool: npt.ArrayLike = (0.0, 0.0, 0.0)) -> Robot:
+    """The robot ``puma560``, ``panda`` or ``ur5``, or the serial arm of a URDF file.
+
+    Args:
+        name_or_path: an arm's name, or the path of a ``.urdf`` file.
+        tool_frame: the URDF frame the flange is at (for a file; default: the last frame of
+            its last joint). The named arms have their own.
+        tool: tool point offset from the flange, in the flange frame, (3,) [m].
+
+    Raises:
+        RobotFileError: a file that cannot be read, parsed or used (see the module's
+            description).
+        ArgumentError: an unknown name, or a tool frame given for a named arm.
+    """
+    from cosmos.robot.model import Robot, puma560
+
+    text = os.fspath(name_or_path)
+    if text == "puma560" or text in ARMS:
+        if tool_frame is not None:
+            raise ArgumentError("tool_frame", f"none for the named arm {text!r} (it has its "
+                                "own flange)", repr(tool_frame))
+        if text == "puma560":
+            return puma560(tool)
+        arm, model = _named(text)
+        return Robot(arm, tool, pin.Model(model))  # type: ignore[arg-type]
+    if not text.lower().endswith(".urdf"):
+        names = ", ".join(["puma560", *ARMS])
+        raise ArgumentError("robot", f"one of {names}, or the path of a .urdf file",
+                            repr(text))
+    arm, model = read(Path(text), tool_frame)
+    return Robot(arm, tool, model)  # type: ignore[arg-type]
+
+
+@functools.cache
+def _named(name: str) -> tuple[UrdfArm, pin.Model]:
+    """A named arm of example-robot-data, read once per process (copies are handed out)."""
+    file, flange = ARMS[name]
+    arm, model = read(robots_folder() / file, flange, name)
+    home = np.radians(HOME[name])
+    arm.postures["home"] = arm.check_configuration(home, f"{name}'s HOME")
+    return arm, model
+
+
+def read(path: Path, tool_frame: str | None = None, name: str | None = None
+         ) -> tuple[UrdfArm, pin.Model]:
+    """The arm of the URDF file at ``path`` and its reduced Pinocchio model (see :func:`load`)."""
+    try:
+        size = path.stat().st_size
+    except OSError as exc:
+        raise RobotFileError(path, exc.strerror or str(exc)) from None
+    if not path.is_file():
+        raise RobotFileError(path, "it is not a file")
+    if size > MAX_FILE_BYTES:
+        raise RobotFileError(path, f"it is {size / 2**20:.0f} MB, more than a URDF of an arm "
+                             f"needs ({MAX_FILE_BYTES / 2**20:.0f} MB at most)")
+    full = _parse(path)
+    if full.njoints <= 1:
+        raise RobotFileError(path, "it has no joints (a robot of one fixed link)")
+    flange = _flange_frame(full, tool_frame, path)
+    chain = _chain(full, full.frames[flange].parentJoint)
+    if not chain:
+        raise RobotFileError(path, f"no joint moves the frame '{full.frames[flange].name}'")
+    if len(chain) > MAX_JOINTS:
+        raise RobotFileError(path, f"its chain has {len(chain)} joints, more than "
+                             f"{MAX_JOINTS}")
+    for joint in chain:
+        _check_joint(full, joint, path)
+    locked = [j for j in range(1, full.njoints) if j not in chain]
+    model = pin.buildReducedModel(full, locked, pin.neutral(full)) if locked else full
+    model.name = name or full.name or path.stem
+    flange_name = full.frames[flange].name
+    _check_inertias(model, path, np.clip(pin.neutral(model), model.lowerPositionLimit,
+                                         model.upperPositionLimit))
+    frame = model.getFrameId(flange_name)
+    parent = model.frames[frame]
+    placement = parent.placement
+    model.addFrame(pin.Frame("flange", parent.parentJoint, frame, placement,
+                             pin.FrameType.OP_FRAME))
+    model.addFrame(pin.Frame("tool", parent.parentJoint, model.getFrameId("flange"), placement,
+                             pin.FrameType.OP_FRAME))
+    n = model.nv
+    lower = model.lowerPositionLimit.copy()
+    upper = model.upperPositionLimit.copy()
+    home = np.clip(np.zeros(n), lower, upper)
+    arm = UrdfArm(
+        name=model.name, path=str(path), gravity=model.gravity.linear.copy(),
+        joints=tuple(model.names[1:]), flange=flange_name, lower=lower, upper=upper,
+        torque_limit=model.effortLimit.copy(), speed_limit=model.velocityLimit.copy(),
+        viscous_friction=np.zeros(n), coulomb_friction=np.zeros((n, 2)),
+        postures={"home": home})
+    return arm, model
+
+
+def _parse(path: Path) -> pin.Model:
+    """Pinocchio's model of the file; its parser's own reason when it refuses the file.
+
+    The URDF parser (urdfdom) writes why it refuses a file to the process's standard error,
+    not into the exception: that stream is caught while it parses, and its first error is
+    the reason given.
+    """
+    import sys
+    import tempfile
+
+    sys.stderr.flush()
+    with tempfile.TemporaryFile() as caught:
+        saved = os.dup(2)
+        os.dup2(caught.fileno(), 2)
+        try:
+            model = pin.buildModelFromUrdf(str(path))
+            failure = None
+        except (ValueError, RuntimeError) as exc:
+            model, failure = None, exc
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+        caught.seek(0)
+        said = caught.read(64 * 1024).decode("utf-8", "replace")
+    if model is None:
+        reasons = [line.split("Error:", 1)[1].strip() for line in said.splitlines()
+                   if "Error:" in line]
+        reason = reasons[0] if reasons else str(failure).strip().splitlines()[-1]
+        raise RobotFileError(path, f"it is not a valid URDF description: {reason}")
+    return model
+
+
+def _flange_frame(model: pin.Model, name: str | None, path: Path) -> int:
+    """The index of the flange's frame: ``name``, or the last frame of the last joint."""
+    if name is not None:
+        if not model.existFrame(name):
+            known = [f.name for f in model.frames if f.type in (pin.FrameType.BODY,
+                                                               pin.FrameType.FIXED_JOINT)]
+            shown = ", ".join(known[-8:])
+            raise RobotFileError(path, f"it has no frame '{name}' for the tool (its last "
+                                 f"frames: {shown})")
+        return int(model.getFrameId(name))
+    last = model.njoints - 1
+    frames = [i for i, f in enumerate(model.frames) if f.parentJoint == last]
+    return frames[-1]
+
+
+def _chain(model: pin.Model, joint: int) -> list[int]:
+    """The joints from the base to ``joint``, base first."""
+    chain = []
+    while joint > 0:
+        chain.append(joint)
+        joint = model.parents[joint]
+    return chain[::-1]
+
+
+def _check_joint(model: pin.Model, joint: int, path: Path) -> None:
+    """A joint of the chain: revolute, with a range, an effort and a velocity limit."""
+    name = model.names[joint]
+    kind = model.joints[joint].shortname()
+    if kind not in _REVOLUTE:
+        what = ("continuous (its angle has no range)" if "RUB" in kind else
+                "prismatic" if "P" in kind.replace("JointModel", "") else kind)
+        raise RobotFileError(path, f"joint '{name}' is {what}: COSMOS drives serial arms of "
+                             "revolute joints with limits")
+    i = model.joints[joint].idx_v
+    low, high = model.lowerPositionLimit[i], model.upperPositionLimit[i]
+    if not (math.isfinite(low) and math.isfinite(high) and low < high):
+        raise RobotFileError(path, f"joint '{name}' has no range (<limit lower upper>)")
+    if not (model.effortLimit[i] > 0 and math.isfinite(model.effortLimit[i])):
+        raise RobotFileError(path, f"joint '{name}' has no effort limit (<limit effort>)")
+    if not (model.velocityLimit[i] > 0 and math.isfinite(model.velocityLimit[i])):
+        raise RobotFileError(path, f"joint '{name}' has no velocity limit (<limit velocity>)")
+
+
+def _check_inertias(model: pin.Model, path: Path, q: np.ndarray) -> None:
+    """Every moving body has a mass, and the joint-space inertia at ``q`` is positive definite.
+
+    (A link may be a point mass; what the control needs is that A(q) can be inverted.)
+    """
+    for joint in range(1, model.njoints):
+        inertia = model.inertias[joint]
+        if not (inertia.mass > 0 and math.isfinite(inertia.mass)
+                and np.all(np.isfinite(inertia.inertia))):
+            raise RobotFileError(path, f"the link moved by joint '{model.names[joint]}' has "
+                                 "no mass (<inertial><mass>): its dynamics are unknown")
+    A = pin.crba(model, model.createData(), q)
+    A = np.triu(A) + np.triu(A, 1).T
+    smallest = np.linalg.eigvalsh(A).min()
+    if not smallest > 1e-9:
+        raise RobotFileError(path, f"its joint-space inertia is singular (smallest eigenvalue "
+                             f"{smallest:.3g}): a link lacks <inertial> inertia about its "
+                             "joint's axis")

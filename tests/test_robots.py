@@ -1,0 +1,244 @@
+"""Arms from URDF files (cosmos.robot.load): the Panda, the UR5, and a file's refusals.
+
+The EEDPs of each arm are checked against computations independent of cosmos.control's
+kernels: Pinocchio's CRBA, frame Jacobians, RNEA and forward dynamics, and numpy's solves.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from cosmos.control import ExactEEDP
+from cosmos.errors import ArgumentError, CosmosError
+from cosmos.robot import load
+from cosmos.robot.urdf import HOME, RobotFileError
+
+LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+UNCAPPED = 1e12  # [kg] an inertia cap that cannot act: the EEDPs as the paper defines them
+
+
+@pytest.fixture(scope="module", params=["panda", "ur5"])
+def arm(request):
+    return load(request.param)
+
+
+def configurations(arm, count, seed):
+    """Joint angles near HOME, away from singularities (the smallest singular value of the
+    Jacobian, angular rows scaled by 0.1 m, above 2 cm)."""
+    rng = np.random.default_rng(seed)
+    model, data = arm.model, arm.model.createData()
+    found = []
+    while len(found) < count:
+        q = np.clip(arm.posture("home") + rng.uniform(-0.5, 0.5, arm.nv),
+                    arm.lower + 0.05, arm.upper - 0.05)
+        J = pin.computeFrameJacobian(model, data, q, arm.tool_frame, LWA)
+        if np.linalg.svd(np.diag([1, 1, 1, 0.1, 0.1, 0.1]) @ J, compute_uv=False)[-1] > 0.02:
+            found.append(q)
+    return found
+
+
+def independent(arm, q, dq):
+    """A, J, h = J'dq, b - g and -g at (q, dq) from Pinocchio's own algorithms."""
+    model, data = arm.model, arm.model.createData()
+    A = pin.crba(model, data, q)
+    A = np.triu(A) + np.triu(A, 1).T
+    J = pin.computeFrameJacobian(model, data, q, arm.tool_frame, LWA)
+    pin.forwardKinematics(model, data, q, dq, np.zeros(arm.nv))
+    h = pin.getFrameClassicalAcceleration(model, data, arm.tool_frame, LWA).vector
+    nle = pin.rnea(model, data, q, dq, np.zeros(arm.nv))
+    gravity = pin.computeGeneralizedGravity(model, data, q)
+    return A, J, h, nle, gravity
+
+
+def test_the_named_arms_load_with_their_joints_limits_and_home():
+    panda, ur5 = load("panda"), load("ur5")
+    assert (panda.nv, ur5.nv) == (7, 6)
+    assert panda.spec.joints == tuple(f"panda_joint{i}" for i in range(1, 8))  # fingers locked
+    assert ur5.spec.joints[0] == "shoulder_pan_joint" and ur5.spec.flange == "tool0"
+    for robot, name in ((panda, "panda"), (ur5, "ur5")):
+        assert robot.model.existFrame("flange") and robot.model.existFrame("tool")
+        assert np.allclose(np.degrees(robot.posture("home")), HOME[name], atol=1e-9)
+        assert np.all(robot.lower < robot.posture("home"))
+        assert np.all(robot.posture("home") < robot.upper)
+    # The limits are the files' (<limit>): the Panda's joint 4 never straightens.
+    assert panda.upper[3] == pytest.approx(-0.0698) and panda.lower[3] == pytest.approx(-3.0718)
+    assert list(panda.torque_limit) == [87.0] * 4 + [12.0] * 3
+    assert list(panda.speed_limit) == pytest.approx([2.175] * 4 + [2.61] * 3)
+    assert list(ur5.torque_limit) == [150.0] * 3 + [28.0] * 3
+    # The Panda's flange (panda_link8) at HOME, 0.107 m beyond joint 7 along its axis.
+    flange = panda.tool_placement(panda.posture("home"))
+    assert np.allclose(flange.translation, [0.3069, 0.0, 0.5903], atol=1e-3)
+    assert np.allclose(flange.rotation[:, 2], [0, 0, -1], atol=1e-9)  # pointing down
+
+
+def test_the_locked_fingers_ride_with_the_hand():
+    """The reduced Panda's mass is the whole file's (fingers and hand included)."""
+    from cosmos.robot.urdf import ARMS, robots_folder
+
+    full = pin.buildModelFromUrdf(str(robots_folder() / ARMS["panda"][0]))
+    reduced = load("panda").model
+    assert sum(i.mass for i in reduced.inertias) == pytest.approx(
+        sum(i.mass for i in full.inertias), rel=1e-12)
+
+
+def test_lambda_inverts_j_a_inv_jt_and_jt_lambda_j_is_a_for_six_joints(arm):
+    eedp = ExactEEDP(arm, max_inertia=UNCAPPED)
+    for q in configurations(arm, 8, seed=5):
+        eedp.update(q, np.zeros(arm.nv))
+        A, J, *_ = independent(arm, q, np.zeros(arm.nv))
+        assert not eedp.capped
+        assert np.abs(eedp.Lambda @ J @ np.linalg.solve(A, J.T) - np.eye(6)).max() < 1e-9
+        Jbar = np.linalg.solve(A, J.T) @ eedp.Lambda  # eq. (46)
+        assert np.allclose(eedp.Jbar, Jbar, rtol=1e-9, atol=1e-12)
+        assert np.abs(J @ eedp.Jbar - np.eye(6)).max() < 1e-9  # a generalized inverse
+        if arm.nv == 6:
+            assert np.abs(J.T @ eedp.Lambda @ J - A).max() < 1e-9 * np.abs(A).max()
+
+
+def test_mu_and_p_are_the_redundant_forms_of_eq_45(arm):
+    """mu = Jbar^T b - Lambda h and p = Jbar^T g, with b, g and h from Pinocchio's RNEA and
+    the frame's classical acceleration; and the task dynamics hold for forward dynamics."""
+    rng = np.random.default_rng(11)
+    eedp = ExactEEDP(arm, max_inertia=UNCAPPED)
+    model, data = arm.model, arm.model.createData()
+    for q in configurations(arm, 5, seed=7):
+        dq = rng.uniform(-1.0, 1.0, arm.nv)
+        eedp.update(q, dq)
+        A, J, h, nle, gravity_torque = independent(arm, q, dq)
+        b = nle - gravity_torque  # Coriolis and centrifugal
+        Jbar = np.linalg.solve(A, J.T) @ eedp.Lambda
+        assert np.allclose(eedp.mu, Jbar.T @ b - eedp.Lambda @ h, rtol=1e-9, atol=1e-9)
+        assert np.allclose(eedp.p, Jbar.T @ (-gravity_torque), rtol=1e-9, atol=1e-9)
+        F = rng.uniform(-20.0, 20.0, 6)
+        ddq = pin.aba(model, data, q, dq, J.T @ F)
+        assert np.allclose(eedp.Lambda @ (J @ ddq + h) + eedp.mu - eedp.p, F, atol=1e-8)
+
+
+def test_the_panda_null_space_torque_does_not_accelerate_the_task():
+    """Eq. (46): a torque N^T G0 = (I - J^T Jbar^T) G0 leaves J A^-1 ... = 0, relatively < 1e-9."""
+    panda = load("panda")
+    eedp = ExactEEDP(panda, max_inertia=UNCAPPED)
+    rng = np.random.default_rng(2)
+    for q in configurations(panda, 6, seed=9):
+        eedp.update(q, np.zeros(7))
+        A, J, *_ = independent(panda, q, np.zeros(7))
+        torque = rng.uniform(-30.0, 30.0, 7)
+        null = torque - J.T @ (eedp.Jbar.T @ torque)
+        effect = J @ np.linalg.solve(A, null)
+        alone = J @ np.linalg.solve(A, torque)
+        assert np.linalg.norm(null) > 0.1 * np.linalg.norm(torque)  # the null space is real
+        assert np.linalg.norm(effect) < 1e-9 * np.linalg.norm(alone)
+
+
+def test_a_tool_offset_moves_the_tool_frame_of_a_loaded_arm():
+    ur5 = load("ur5", tool=(0.0, 0.0, 0.1))
+    q = ur5.posture("home")
+    flange = load("ur5").tool_placement(q)
+    tool = ur5.tool_placement(q)
+    assert np.allclose(tool.translation, flange.translation + flange.rotation @ [0, 0, 0.1],
+                       atol=1e-12)
+
+
+# ------------------------------------------------------------------------- a file's refusals
+
+LINK = """
+  <link name="{name}">
+    <inertial><origin xyz="0 0 0.1"/><mass value="{mass}"/>
+      <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
+  </link>"""
+JOINT = """
+  <joint name="{name}" type="{kind}">
+    <parent link="{parent}"/><child link="{child}"/>
+    <origin xyz="0 0 0.2"/><axis xyz="0 1 0"/>
+    {limit}
+  </joint>"""
+LIMIT = '<limit lower="-2" upper="2" effort="50" velocity="2"/>'
+
+
+def urdf(tmp_path, kinds=("revolute", "revolute"), masses=(1.0, 1.0), limit=LIMIT,
+         name="arm.urdf"):
+    """A small arm: base, then a link per joint of ``kinds``."""
+    parts = ['<robot name="small">', LINK.format(name="base", mass=1.0)]
+    for i, (kind, mass) in enumerate(zip(kinds, masses, strict=True)):
+        parts.append(LINK.format(name=f"link{i + 1}", mass=mass))
+        parts.append(JOINT.format(name=f"j{i + 1}", kind=kind, parent=f"link{i}" if i else "base",
+                                  child=f"link{i + 1}", limit=limit))
+    parts.append("</robot>")
+    path = tmp_path / name
+    path.write_text("\n".join(parts))
+    return path
+
+
+def test_a_small_urdf_loads_with_its_last_link_as_the_flange(tmp_path):
+    robot = load(urdf(tmp_path))
+    assert robot.nv == 2 and robot.name == "small" and robot.spec.flange == "link2"
+    assert np.all(robot.posture("home") == 0.0)
+    assert list(robot.torque_limit) == [50.0, 50.0] and list(robot.upper) == [2.0, 2.0]
+    assert robot.tool_placement(np.zeros(2)).translation == pytest.approx([0, 0, 0.4])
+    by_name = load(urdf(tmp_path), tool_frame="link1")  # joint 2, beyond it, is locked
+    assert by_name.nv == 1 and by_name.spec.joints == ("j1",)
+    assert by_name.tool_placement(np.zeros(1)).translation == pytest.approx([0, 0, 0.2])
+
+
+@pytest.mark.parametrize(("change", "words"), [
+    (dict(kinds=("revolute", "prismatic")), "joint 'j2' is prismatic"),
+    (dict(kinds=("continuous", "revolute")), "joint 'j1' is continuous"),
+    (dict(masses=(1.0, 0.0)), "the link moved by joint 'j2' has no mass"),
+    (dict(limit=""), "Joint [j1] is of type REVOLUTE but it does not specify limits"),
+    (dict(limit='<limit lower="-2" upper="2" effort="0" velocity="2"/>'), "no effort limit"),
+    (dict(limit='<limit lower="-2" upper="2" effort="5" velocity="0"/>'),
+     "no velocity limit"),
+])
+def test_a_file_that_cannot_drive_an_arm_is_refused_naming_the_joint(tmp_path, change, words):
+    with pytest.raises(RobotFileError) as raised:
+        load(urdf(tmp_path, **change))
+    message = str(raised.value)
+    assert message.startswith(f"cannot use the robot description '{tmp_path / 'arm.urdf'}'")
+    assert words in message
+
+
+def test_files_that_are_not_descriptions_are_refused(tmp_path):
+    garbage = tmp_path / "garbage.urdf"
+    garbage.write_bytes(b"\x00\xffnot xml at all<<<")
+    with pytest.raises(RobotFileError, match="not a valid URDF description: "):
+        load(garbage)
+    fixed = tmp_path / "fixed.urdf"
+    fixed.write_text('<robot name="r">' + LINK.format(name="base", mass=1.0) + "</robot>")
+    with pytest.raises(RobotFileError, match="it has no joints"):
+        load(fixed)
+    with pytest.raises(RobotFileError, match="No such file"):
+        load(tmp_path / "missing.urdf")
+    folder = tmp_path / "folder.urdf"
+    folder.mkdir()
+    with pytest.raises(RobotFileError, match="not a file"):
+        load(folder)
+    huge = tmp_path / "huge.urdf"
+    with open(huge, "wb") as file:
+        file.truncate(64 * 2**20)  # (sparse: no disk used)
+    with pytest.raises(RobotFileError, match="64 MB, more than"):
+        load(huge)
+    with pytest.raises(RobotFileError, match="no frame 'hand' for the tool"):
+        load(urdf(tmp_path), tool_frame="hand")
+
+
+def test_names_and_options_that_are_not_arms_are_refused():
+    with pytest.raises(ArgumentError, match="puma560, panda, ur5, or the path of a .urdf"):
+        load("kuka")
+    with pytest.raises(ArgumentError, match="tool_frame"):
+        load("panda", tool_frame="panda_hand")
+    assert issubclass(RobotFileError, CosmosError)
+    assert load("puma560").name == load("puma560").spec.name  # the PUMA as before
+
+
+def test_the_loaded_models_are_independent_copies():
+    first, second = load("panda"), load("panda")
+    assert first.model is not second.model
+    first.set_tool((0.0, 0.0, 0.2))
+    home = first.posture("home")
+    assert not np.allclose(first.tool_placement(home).translation,
+                           second.tool_placement(home).translation)
+    assert os.path.isfile(first.spec.path) and first.spec is second.spec  # (read once)
