@@ -47,9 +47,9 @@ class Run:
 
 def run_line(q_start, p1, q1, duration, *, kp=400.0, kv=None, settle=1.0,
              mode=TaskMode.POSE, feedforward=True, tool=(0.0, 0.0, 0.0),
-             dt=5e-4, rate=1000.0) -> Run:
-    """Servo the PUMA from rest at q_start along a straight line to (p1, q1)."""
-    robot = puma560(tool)
+             dt=5e-4, rate=1000.0, robot=None) -> Run:
+    """Servo the PUMA (or ``robot``) from rest at q_start along a straight line to (p1, q1)."""
+    robot = puma560(tool) if robot is None else robot
     arm = Simulator(robot, dt=dt, period=1.0 / rate, q0=q_start)
     controller = OperationalSpaceController(robot, Gains(kp, kv))
     controller.set_posture(q_start)

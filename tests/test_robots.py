@@ -6,16 +6,22 @@ kernels: Pinocchio's CRBA, frame Jacobians, RNEA and forward dynamics, and numpy
 
 from __future__ import annotations
 
+import math
 import os
 
 import numpy as np
 import pinocchio as pin
 import pytest
+from conftest import pose_of, run_line
+from test_controller import closed_form_step
 
-from cosmos.control import ExactEEDP
+from cosmos.control import ExactEEDP, OperationalSpaceController, SetPoint
+from cosmos.control import orientation as ori
 from cosmos.errors import ArgumentError, CosmosError
 from cosmos.robot import load
 from cosmos.robot.urdf import HOME, RobotFileError
+from cosmos.servo import ServoLoop
+from cosmos.sim import Simulator
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 UNCAPPED = 1e12  # [kg] an inertia cap that cannot act: the EEDPs as the paper defines them
@@ -85,7 +91,7 @@ def test_the_locked_fingers_ride_with_the_hand():
         sum(i.mass for i in full.inertias), rel=1e-12)
 
 
-def test_lambda_inverts_j_a_inv_jt_and_jt_lambda_j_is_a_for_six_joints(arm):
+def test_lambda_inverts_j_a_inv_jt_and_jbar_is_the_dynamically_consistent_inverse(arm):
     eedp = ExactEEDP(arm, max_inertia=UNCAPPED)
     for q in configurations(arm, 8, seed=5):
         eedp.update(q, np.zeros(arm.nv))
@@ -242,3 +248,114 @@ def test_the_loaded_models_are_independent_copies():
     assert not np.allclose(first.tool_placement(home).translation,
                            second.tool_placement(home).translation)
     assert os.path.isfile(first.spec.path) and first.spec is second.spec  # (read once)
+
+
+# ---------------------------------------------------------------------- the closed loop
+
+
+@pytest.mark.parametrize("axis", [0, 1, 2], ids=["x", "y", "z"])
+def test_a_straight_line_of_20_cm_leaves_the_line_by_under_a_tenth_of_a_mm(arm, axis):
+    home = arm.posture("home")
+    p0, q0 = pose_of(arm, home)
+    p1 = p0.copy()
+    p1[axis] += 0.2 if axis != 2 else -0.2
+    run = run_line(home, p1, q0, 1.5, settle=0.5, robot=arm)
+    others = [i for i in range(3) if i != axis]
+    assert np.abs(run.x[:, others] - p0[others]).max() < 1e-4
+    assert np.abs(run.x[:, axis] - run.x_d[:, axis]).max() < 1e-4
+    assert np.linalg.norm(run.x[-1] - p1) < 1e-4
+    assert np.degrees(np.abs(run.error[:, 3:]).max()) < 0.01  # orientation held
+    assert not run.capped.any()
+    assert (np.abs(run.tau) / arm.torque_limit).max() < 0.5  # within the limits, far
+
+
+@pytest.mark.parametrize("axis", [0, 1, 2], ids=["x", "y", "z"])
+def test_a_5_mm_step_is_the_closed_form_second_order_response_within_2_percent(arm, axis):
+    kp, kv = 400.0, 16.0  # zeta = 0.4
+    home = arm.posture("home")
+    p0, q0 = pose_of(arm, home)
+    step = np.zeros(3)
+    step[axis] = 0.005
+    run = run_line(home, p0 + step, q0, 1.0, kp=kp, kv=kv, feedforward=False, settle=0.0,
+                   robot=arm)
+    response = (run.x[:, axis] - p0[axis]) / 0.005
+    expected = closed_form_step(run.t + 1e-3, kp, kv)  # (the position at each tick's end)
+    assert np.abs(response - expected).max() < 0.02
+    assert response.max() - 1.0 == pytest.approx(0.254, abs=0.01)  # the overshoot of zeta 0.4
+    others = [i for i in range(3) if i != axis]
+    assert np.abs(run.x[:, others] - p0[others]).max() < 2e-6  # 0.04 % of the step
+
+
+def swivel(robot, q):
+    """The Panda's elbow angle about the shoulder-wrist line [rad] (joints 2, 4 and 6)."""
+    data = robot.model.createData()
+    pin.forwardKinematics(robot.model, data, q)
+    shoulder, elbow, wrist = (data.oMi[j].translation for j in (2, 4, 6))
+    axis = (wrist - shoulder) / np.linalg.norm(wrist - shoulder)
+    out = elbow - shoulder
+    out -= axis * (out @ axis)
+    reference = np.cross(axis, [0.0, 0.0, 1.0])
+    return math.atan2(np.cross(reference, out) @ axis, reference @ out)
+
+
+def self_motion(robot, q, turn):
+    """Joint angles of the same tool pose as ``q`` with the elbow turned by ``turn`` [rad]:
+    small steps along the Jacobian's null space, each followed by a Newton step back onto the
+    pose (independent of the controller)."""
+    model, data = robot.model, robot.model.createData()
+    goal = robot.tool_placement(q)
+    start, q = swivel(robot, q), q.copy()
+    while abs(swivel(robot, q) - start) < abs(turn):
+        J = pin.computeFrameJacobian(model, data, q, robot.tool_frame, LWA)
+        direction = np.linalg.svd(J)[2][-1]
+        ahead = swivel(robot, q + 1e-4 * direction) - swivel(robot, q)
+        q = q + 2e-3 * direction * np.sign(ahead) * np.sign(turn)
+        for _ in range(3):
+            error = pin.log6(robot.tool_placement(q).actInv(goal)).vector
+            J = pin.computeFrameJacobian(model, data, q, robot.tool_frame, pin.LOCAL)
+            q = q + np.linalg.pinv(J) @ error
+    return q
+
+
+def test_posture_swings_the_panda_elbow_30_degrees_while_the_tool_holds_its_pose():
+    panda = load("panda")
+    home = panda.posture("home")
+    target = self_motion(panda, home, math.radians(30.0))
+    assert np.all((panda.lower < target) & (target < panda.upper))
+    arm = Simulator(panda, q0=home)
+    controller = OperationalSpaceController(panda)
+    loop = ServoLoop(controller, arm)
+    p0, quat0 = pose_of(panda, home)
+    loop.setpoint.cartesian[:] = 0.0
+    loop.setpoint.cartesian[0:3], loop.setpoint.cartesian[3:7] = p0, quat0
+    moved, turned = 0.0, 0.0
+    for k in range(2500):  # POSTURE moved to the target over 1.5 s, then held
+        controller.set_posture(home + min(1.0, k / 1500) * (target - home))
+        loop.tick()
+        moved = max(moved, float(np.linalg.norm(controller.eedp.position - p0)))
+        quat = ori.quat_from_matrix(controller.eedp.rotation)
+        turned = max(turned, float(np.linalg.norm(ori.orientation_error(quat, quat0))))
+    assert math.degrees(abs(swivel(panda, arm.q) - swivel(panda, home))) == pytest.approx(
+        30.0, abs=0.5)
+    assert np.abs(arm.q - target).max() < math.radians(0.5)
+    assert moved < 0.5e-3 and math.degrees(turned) < 0.5
+
+
+def test_the_controllers_null_space_torque_leaves_the_task_acceleration_alone():
+    """The torque the controller adds for POSTURE, J A^-1 of it: < 1e-9 of its own effect."""
+    panda = load("panda")
+    home = panda.posture("home")
+    controller = OperationalSpaceController(panda)
+    setpoint = SetPoint(7)
+    p0, quat0 = pose_of(panda, home)
+    setpoint.cartesian[0:3], setpoint.cartesian[3:7] = p0, quat0
+    q, dq = home + 0.05, np.linspace(-0.2, 0.2, 7)
+    controller.set_posture(home)
+    held = controller.command(q, dq, setpoint).copy()
+    controller.set_posture(home + 0.4)
+    swung = controller.command(q, dq, setpoint).copy()
+    A, J, *_ = independent(panda, q, dq)
+    difference = swung - held  # the posture's torque alone
+    assert np.linalg.norm(difference) > 0.1  # [N m] it acts
+    effect = J @ np.linalg.solve(A, difference)
+    assert np.linalg.norm(effect) < 1e-9 * np.linalg.norm(np.linalg.solve(A, difference))

@@ -326,12 +326,13 @@ def operational_law(A, b_minus_g, J, h, position, R, q, dq, sp, gains, m, postur
         for i in range(m):
             s += J[i, k] * F[i]
         tau[k] = s
-    if m < 6 or capped:
+    if m < n or capped:
         # Section 13: + (I - J^T Jbar^T) Gamma_0, Gamma_0 = A u_0 + b - g, with
-        # u_0 = -k_v0 dq (- K_p0 (q - q_0) in the redundant case): eqs. (34)-(37) at singularities.
+        # u_0 = -k_v0 dq (- K_p0 (q - q_0) in the redundant case, fewer task coordinates than
+        # joints): eqs. (34)-(37) at singularities.
         for k in range(n):
             u0[k] = -null_kv * dq[k]
-            if m < 6:
+            if m < n:
                 u0[k] -= posture_kp[k] * (q[k] - posture[k])
         for i in range(n):
             s = b_minus_g[i]

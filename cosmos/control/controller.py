@@ -117,8 +117,9 @@ class OperationalSpaceController:
         robot: the robot; the controller keeps its own copy of the model, so its tool point
             is set with :meth:`set_tool`.
         gains: the gains of :math:`F_m` (default: :math:`K_p = 400\,s^{-2}`, critical damping).
-        null_kp: posture stiffness of the wrist joints in the null space of a redundant task
-            [1/s^2].
+        null_kp: posture stiffness in the null space of a redundant task [1/s^2]: of every
+            joint on an arm of more than six, of the wrist joints (after the third) on a
+            six-joint arm (whose null space is the wrist's in a position-only task).
         null_kv: joint damping in the null space and at singularities [1/s].
         max_inertia: cap on the task inertia near singularities [kg] (scaled units).
         orientation_length: length [m] that scales rotations against translations.
@@ -176,9 +177,10 @@ class OperationalSpaceController:
                               _checks.positive("orientation_length", orientation_length),
                               self._ws)
         self.point_max_inertia = _checks.positive("point_max_inertia", point_max_inertia)
-        wrist = np.zeros(n)
-        wrist[3:] = 1.0  # a spherical wrist: the joints after the third
-        self._ws.posture_kp[:] = _checks.positive("null_kp", null_kp, allow_zero=True) * wrist
+        held = np.ones(n)  # (every joint of an arm with more joints than the pose's six)
+        if n <= 6:
+            held[:3] = 0.0  # a spherical wrist: position-only, the joints after the third
+        self._ws.posture_kp[:] = _checks.positive("null_kp", null_kp, allow_zero=True) * held
         self._ws.params[_law.NULL_KV] = _checks.positive("null_kv", null_kv, allow_zero=True)
         self._ws.posture[:] = self.robot.posture("home")
         params = self._ws.params
@@ -220,10 +222,13 @@ class OperationalSpaceController:
         self.source: Any = None  # an EEDP approximation, or None for the exact EEDPs
         self.fallbacks = 0  # ticks where the approximation did not apply
         model = self.eedp.model
-        self._wrist_frame = model.getFrameId(approximation.WRIST_FRAME)
-        data = model.createData()  # the shoulder does not move
-        pin.framesForwardKinematics(model, data, self.robot.posture("home"))
-        self._shoulder = data.oMf[model.getFrameId(approximation.SHOULDER_FRAME)].translation.copy()
+        self._shoulder = np.zeros(3)  # (the approximations are the PUMA's: its frames)
+        self._wrist_frame = -1
+        if model.existFrame(approximation.WRIST_FRAME):
+            self._wrist_frame = model.getFrameId(approximation.WRIST_FRAME)
+            data = model.createData()  # the shoulder does not move
+            pin.framesForwardKinematics(model, data, self.robot.posture("home"))
+            self._shoulder[:] = data.oMf[model.getFrameId(approximation.SHOULDER_FRAME)].translation
         self._r0z0 = np.zeros(2)
         self._at_flange = not self.robot.tool_offset.any()  # (the approximations' point)
         self._args: tuple[Any, ...] | None = None  # the arguments of the tick's kernel
