@@ -42,7 +42,7 @@ from cosmos.plan.trajectory import (
     ViaPath,
     chunks,
 )
-from cosmos.robot.workspace import Workspace
+from cosmos.robot.workspace import workspace_of
 from cosmos.servo import ProtectiveStop, ServoLoop
 
 #: A plain move that meets a surface with more than this force [N] has collided with it.
@@ -132,7 +132,7 @@ class Interpreter:
         self.loop = loop
         self.controller = loop.controller
         self.robot = loop.controller.robot
-        self.workspace = Workspace.of(self.robot.spec)
+        self.workspace = workspace_of(self.robot)
         self.stdout = stdout if stdout is not None else sys.stdout
         self.tol = tolerances if tolerances is not None else Tolerances()
         self.on_tick = on_tick
@@ -149,6 +149,7 @@ class Interpreter:
         self._collisions = False  # a plain move runs: watch for collisions with surfaces
         self.stiffness: dict[str, float] = {}  # the surfaces' contact stiffness [N/m]
         self._running: SourceLocation | None = None  # the location of the step running
+        self.posture_given = False  # a POSTURE ran: ORIENT FREE moves keep its posture
         self._hold_setpoint()
 
     # -- the Context of deferred values ---------------------------------------------------
@@ -244,7 +245,7 @@ class Interpreter:
             self._check_line(start.position, goal.position, step)
         curved = ViaPath([start.position, *vias, goal.position], start.orientation,
                          goal.orientation, 1.0) if vias else None
-        if mode is TaskMode.POSITION:
+        if mode is TaskMode.POSITION and not self.posture_given:
             self.controller.set_posture(self.loop.arm.q)  # the wrist holds where it is
         self._move_along(start, goal, step, mode, curved)
 
@@ -552,6 +553,11 @@ class Interpreter:
             self.hold = P.Pose(self.hold.position + shift, orientation)
         self._hold_setpoint()
 
+    def _set_posture(self, step: P.SetPosture) -> None:
+        """POSTURE: the null space holds ``q`` from now on (an ORIENT FREE move keeps it)."""
+        self.controller.set_posture(np.array(step.q, dtype=float))
+        self.posture_given = True
+
     def _set_gains(self, step: P.SetGains) -> None:
         from cosmos.control.setpoint import Gains
 
@@ -575,6 +581,7 @@ class Interpreter:
         P.Hold: _hold_step,  # type: ignore[dict-item]
         P.SetTool: _set_tool,  # type: ignore[dict-item]
         P.SetGains: _set_gains,  # type: ignore[dict-item]
+        P.SetPosture: _set_posture,  # type: ignore[dict-item]
         P.Print: _print,  # type: ignore[dict-item]
         P.Bind: _bind,  # type: ignore[dict-item]
         P.Comply: _comply,  # type: ignore[dict-item]

@@ -30,7 +30,7 @@ import re
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, ClassVar, NamedTuple
+from typing import TYPE_CHECKING, Any, ClassVar, NamedTuple
 
 from cosmos._collector import paused
 from cosmos.control import shapes
@@ -43,7 +43,13 @@ from cosmos.lang.units import DEFAULT_FACTOR, UNITS, WORDS, Kind
 from cosmos.plan import plan as P
 from cosmos.plan.plan import MAX_DURATION, MAX_LENGTH, MAX_SPEED, MIN_SPEED, PROFILE_PEAK
 from cosmos.robot.spec import ArmKinematics, ArmSpec, puma560_kinematics
-from cosmos.robot.workspace import Workspace
+from cosmos.robot.workspace import workspace_of
+
+if TYPE_CHECKING:
+    from cosmos.robot.kinematics import ModelKinematics
+
+    #: What the compiler reads of an arm: the PUMA's table, or an arm's model.
+    Kinematics = ArmKinematics | ModelKinematics
 
 #: Most steps a program may run (procedures and REPEAT included).
 MAX_STEPS = 1_000_000
@@ -257,14 +263,14 @@ class Compiler:
 
     _handlers: ClassVar[dict[type, Callable[[Compiler, Any], None]]]
 
-    def __init__(self, program: S.Program, robot: ArmSpec | ArmKinematics, rate: float,
+    def __init__(self, program: S.Program, robot: ArmSpec | Kinematics, rate: float,
                  unsure_names: frozenset[str] = frozenset()) -> None:
         self.program = program
         self.unsure_names = unsure_names
-        self.robot: ArmKinematics = robot.kinematics if isinstance(robot, ArmSpec) else robot
+        self.robot: Kinematics = robot.kinematics if isinstance(robot, ArmSpec) else robot
         self.rate = rate
         self.lines = S.source_lines(program.source)
-        self.workspace = Workspace.of(robot)
+        self.workspace = workspace_of(self.robot)
         self.names: dict[str, Binding] = {}
         self.steps: list[P.Step] = []
         self.errors: list[SourceError] = []
@@ -1073,19 +1079,27 @@ class Compiler:
         return "(" + ", ".join(f"{v:.3f}" for v in point) + ")"
 
     def _MoveJoints(self, st: S.MoveJoints) -> None:
+        q = self._joint_vector(st.joints, "MOVE JOINTS")
+        duration = self._duration(st.duration) if st.duration else 0.0
+        self._joint_move(q, duration, st.pos)
+
+    def _Posture(self, st: S.Posture) -> None:
+        self._add(P.SetPosture(self.location(st.pos), self._joint_vector(st.joints, "POSTURE")))
+
+    def _joint_vector(self, joints: S.Expr, what: str) -> Vec:
+        """Joint angles (n,) [rad]: one per joint of the arm, each within its range."""
         n = self.robot.nv
-        q = self.constant(st.joints, Kind.ANGLE, n, "MOVE JOINTS")
+        q = self.constant(joints, Kind.ANGLE, n, what)
         lower, upper = self.robot.lower, self.robot.upper
         for i in range(n):
             if not lower[i] - 1e-9 <= q[i] <= upper[i] + 1e-9:
-                component = st.joints.components[i].pos if isinstance(st.joints, S.Vector) \
-                    else st.joints.pos
+                component = joints.components[i].pos if isinstance(joints, S.Vector) \
+                    else joints.pos
                 raise self._error(
                     f"joint {i + 1} = {math.degrees(q[i]):.1f} deg is outside its range "
                     f"{math.degrees(lower[i]):.0f} .. {math.degrees(upper[i]):.0f} deg",
                     component)
-        duration = self._duration(st.duration) if st.duration else 0.0
-        self._joint_move(q, duration, st.pos)
+        return q
 
     def _joint_move(self, q: Vec, duration: float, pos: S.Pos) -> None:
         self._add(P.JointMove(self.location(pos), q, duration))
@@ -1347,10 +1361,17 @@ class Compiler:
     def _press_problem(self, position: Vec, direction: Vec, force: float) -> str | None:
         """Why the arm cannot press with ``force`` along ``direction`` at ``position``, or None.
 
-        An estimate that needs no posture: joint 1 turns about the base's z axis, so the
-        torque the force needs there is exactly (p x f d)_z whatever the other joints are.
+        An estimate that needs no posture: joint 1 turns about a fixed axis (the base's z
+        axis for the PUMA; a point c and a direction a of the model's for another arm), so
+        the torque the force needs there is exactly ((p - c) x f d) . a whatever the other
+        joints are.
         """
-        torque = abs(force * (position[0] * direction[1] - position[1] * direction[0]))
+        (cx, cy, cz), (ax, ay, az) = getattr(self.robot, "joint1_axis",
+                                             ((0.0, 0.0, 0.0), (0.0, 0.0, 1.0)))
+        rx, ry, rz = position[0] - cx, position[1] - cy, position[2] - cz
+        dx, dy, dz = direction
+        torque = abs(force * (ax * (ry * dz - rz * dy) + ay * (rz * dx - rx * dz)
+                              + az * (rx * dy - ry * dx)))
         limit = self.robot.torque_limit[0]
         if torque > limit:
             return (f"a force of {force:g} N along this direction needs {torque:.1f} N m at "
@@ -1586,7 +1607,7 @@ def _count_statements(statements: tuple[S.Stmt, ...]) -> int:
     return count
 
 
-def compile_program(program: S.Program, robot: ArmSpec | ArmKinematics | None = None,
+def compile_program(program: S.Program, robot: ArmSpec | Kinematics | None = None,
                     rate: float = 1000.0, unsure_names: frozenset[str] = frozenset()) -> P.Plan:
     """Compile a syntax tree to a plan for ``robot`` (default: the PUMA 560) at ``rate`` [Hz].
 
@@ -1613,8 +1634,9 @@ def compile_program(program: S.Program, robot: ArmSpec | ArmKinematics | None = 
 _DEFINES = re.compile(r"^\s*(?:[A-Za-z_]\w*\s+([A-Za-z_]\w*)\s*=|(?i:DEFINE)\s+([A-Za-z_]\w*))")
 
 
-def compile_source(source: str, file: str, rate: float = 1000.0) -> P.Plan:
-    """Parse and compile a program's text for the PUMA 560 at ``rate`` [Hz].
+def compile_source(source: str, file: str, rate: float = 1000.0,
+                   robot: ArmSpec | Kinematics | None = None) -> P.Plan:
+    """Parse and compile a program's text for ``robot`` (default: the PUMA 560) at ``rate`` [Hz].
 
     Syntax errors do not stop the compiler: the statements that parsed are compiled too, so
     one pass reports both kinds. A name whose definition has a syntax error is not reported
@@ -1624,6 +1646,8 @@ def compile_source(source: str, file: str, rate: float = 1000.0) -> P.Plan:
         source: the program's text.
         file: the name the program is reported under in error messages.
         rate: the servo rate [Hz].
+        robot: what the compiler reads of the arm (:func:`cosmos.robot.kinematics.
+            kinematics_of`; default: the PUMA 560's table).
 
     Raises:
         ProgramErrors: every error found (syntax and compile), in source order.
@@ -1644,7 +1668,7 @@ def compile_source(source: str, file: str, rate: float = 1000.0) -> P.Plan:
         if found:
             unsure.add(found[1] or found[2])
     try:
-        plan = compile_program(program, rate=rate, unsure_names=frozenset(unsure))
+        plan = compile_program(program, robot, rate=rate, unsure_names=frozenset(unsure))
     except ProgramErrors as compiled:
         errors = sorted([*syntax_errors, *compiled.errors],
                         key=lambda e: (e.line or 0, e.column or 0))

@@ -307,6 +307,9 @@ class _ToSyntax(Transformer):
     def home(self, keyword: Token) -> S.Home:
         return S.Home(_pos(keyword))
 
+    def posture(self, keyword: Token, joints: S.Expr) -> S.Posture:
+        return S.Posture(joints, _span(keyword, joints))
+
     def wait(self, keyword: Token, duration: S.Expr) -> S.Wait:
         return S.Wait(duration, _span(keyword, duration))
 

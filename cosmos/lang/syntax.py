@@ -206,7 +206,7 @@ class Until:
 
 @value_class
 class MoveJoints:
-    """``MOVE JOINTS (q1, ..., q6) [IN duration]``: a joint-space move."""
+    """``MOVE JOINTS (q1, ..., qn) [IN duration]``: a joint-space move (n: the arm's joints)."""
 
     joints: Expr
     duration: Expr | None
@@ -217,6 +217,14 @@ class MoveJoints:
 class Home:
     """``HOME``: MOVE JOINTS to the home posture."""
 
+    pos: Pos
+
+
+@value_class
+class Posture:
+    """``POSTURE (q1, ..., qn)``: the joint angles the null space of a redundant task holds."""
+
+    joints: Expr
     pos: Pos
 
 
@@ -505,7 +513,7 @@ Expr = Number | Vector | Name | Here | Force | BinOp | Neg
 Orientation = Rpy | Quat
 Stmt = (
     PointDef | FrameDef | LetDef
-    | MoveTo | MoveBy | MoveJoints | Home | Wait
+    | MoveTo | MoveBy | MoveJoints | Home | Posture | Wait
     | Speed | Gains | Tool
     | ComplyLine | ComplyPlane | ComplyCircle | ComplySphere | Stiff | Push
     | AvoidSphere | AvoidCylinder | AvoidBox | AvoidCone | AvoidPlane | Shift | Forget

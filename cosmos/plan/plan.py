@@ -195,6 +195,13 @@ class JointMove(Step):
 
 
 @value_class
+class SetPosture(Step):
+    """Hold ``q`` (n,) [rad] in the null space of a redundant task (POSTURE)."""
+
+    q: tuple[float, ...]
+
+
+@value_class
 class Hold(Step):
     """Hold the current set-point for ``duration`` [s] (WAIT), with an optional push [N]."""
 

@@ -136,3 +136,83 @@ class Workspace:
 def _length(vector: Vector) -> float:
     """The Euclidean length of a 3-vector [m]."""
     return math.hypot(*(float(v) for v in vector))
+
+
+@dataclass(frozen=True)
+class ChainWorkspace:
+    r"""A sound bound on where a serial arm of any structure can put its flange.
+
+    Joint *i*'s origin :math:`o_i` is fixed in link *i-1*, so the distance
+    :math:`\ell_i = |o_{i+1} - o_i|` between successive joint origins (and
+    :math:`\ell_n = |f - o_n|` to the flange origin :math:`f`) does not depend on the angles.
+    Joint 2's origin turns about joint 1's axis on a circle of radius :math:`r_1` around the
+    point :math:`c` of that axis, which is fixed in the base frame. By the triangle
+    inequality, whatever the joint angles,
+
+    .. math:: |f - c| \le r_1 + \sum_{i \ge 2} \ell_i = R
+
+    so a flange farther than :math:`R` from :math:`c` is out of reach (a necessary
+    condition only: the joint ranges and the links' lengths can forbid more). No inner
+    bound and no shoulder-offset bound is claimed for an arbitrary chain: a target this
+    test lets through may still be refused at run time.
+
+    Attributes:
+        centre: :math:`c`, the point of joint 1's axis nearest joint 2's origin, base frame
+            (3,) [m].
+        reach: :math:`R` [m].
+        axis: joint 1's axis, a unit vector in the base frame (3,).
+    """
+
+    centre: tuple[float, float, float]
+    reach: float
+    axis: tuple[float, float, float] = (0.0, 0.0, 1.0)
+
+    def wrist_problem(self, centre: Vector, slack: float = 0.0) -> str | None:
+        """Why the flange cannot be at ``centre`` (3,) [m], or None if it may.
+
+        Args:
+            centre: the flange's position, base frame.
+            slack: how far [m] the flange may move to make the position reachable (the tool
+                length, when the orientation is free).
+        """
+        distance = math.dist([float(v) for v in centre], self.centre)
+        if distance - slack > self.reach + 1e-9:
+            return (f"its flange would be {distance:.3f} m from the shoulder, beyond the "
+                    f"arm's reach of {self.reach:.3f} m")
+        return None
+
+    def line_problem(self, start: Vector, goal: Vector, tool_offset: Vector) -> str | None:
+        """None: the bound is a ball, which holds a straight line between its points."""
+        return None
+
+    def pose_problem(self, position: Vector, rotation: Rotation | None,
+                     tool_offset: Vector) -> str | None:
+        """Why the tool point cannot be at ``position`` with ``rotation`` (None: any), or None.
+
+        With the rotation known the flange is at :math:`p - R t`; without it, within
+        :math:`|t|` of :math:`p`.
+        """
+        if rotation is None:
+            return self.wrist_problem(position, slack=_length(tool_offset))
+        t0, t1, t2 = (float(v) for v in tool_offset)
+        flange = [float(p) - (float(r[0]) * t0 + float(r[1]) * t1 + float(r[2]) * t2)
+                  for p, r in zip(position, rotation, strict=True)]
+        return self.wrist_problem(flange)
+
+
+def workspace_of(robot: object) -> Workspace | ChainWorkspace:
+    """The reach test of ``robot``: the PUMA formulas for a DH table, else its own bound.
+
+    ``robot`` is an :class:`ArmSpec`, an :class:`ArmKinematics`, a
+    :class:`cosmos.robot.kinematics.ModelKinematics` (whose ``workspace`` it returns) or a
+    :class:`cosmos.robot.Robot` (its ``spec``'s, or for an arm without a DH table the bound
+    computed from its model).
+    """
+    own = getattr(robot, "workspace", None)
+    if isinstance(own, ChainWorkspace):
+        return own
+    if getattr(robot, "dh", None) is not None:
+        return Workspace.of(robot)  # type: ignore[arg-type]
+    from cosmos.robot.kinematics import chain_workspace
+
+    return chain_workspace(robot.model)  # type: ignore[attr-defined]
