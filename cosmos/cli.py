@@ -59,6 +59,50 @@ def _rate(text: str) -> float:
     return rate
 
 
+def _robot_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--robot`` and ``--tool-frame``, on every command that drives an arm."""
+    parser.add_argument("--robot", metavar="ARM", default="puma560",
+                        help="the arm: puma560 (default), panda, ur5, or the path of a .urdf "
+                        "file")
+    parser.add_argument("--tool-frame", metavar="NAME", default=None,
+                        help="with --robot PATH.urdf, the URDF frame the flange is at "
+                        "(default: the last frame of the file's last joint)")
+
+
+def robot_choice(args: argparse.Namespace) -> tuple[str, str | None]:
+    """The ``(robot, tool frame)`` the command line asks for, checked before anything loads."""
+    robot, tool_frame = getattr(args, "robot", "puma560"), getattr(args, "tool_frame", None)
+    if tool_frame is not None and not robot.lower().endswith(".urdf"):
+        raise CosmosError(f"--tool-frame names a frame of a URDF file: give it with --robot "
+                          f"PATH.urdf (the arm '{robot}' has its own flange)")
+    return robot, tool_frame
+
+
+def load_robot(args: argparse.Namespace) -> Any:
+    """The arm of ``--robot`` (a :class:`cosmos.robot.Robot`), or None for the PUMA 560.
+
+    The PUMA is None so that a plain check of a PUMA program loads neither numpy nor
+    Pinocchio (its compiler reads the parameter table); any other arm is loaded here, and a
+    bad one (an unknown name, a file that cannot be used) is a ``cosmos: error:`` before
+    anything moves.
+    """
+    robot, tool_frame = robot_choice(args)
+    if robot == "puma560":
+        return None
+    from cosmos.robot import load
+
+    return load(robot, tool_frame)
+
+
+def robot_kinematics(robot: Any) -> Any:
+    """What the compiler reads of ``robot`` (None, the PUMA: the compiler's default)."""
+    if robot is None:
+        return None
+    from cosmos.robot.kinematics import kinematics_of
+
+    return kinematics_of(robot)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The command line's grammar."""
     parser = _Parser(prog="cosmos", description="COSMOS: a task language for manipulators, "
@@ -66,8 +110,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"cosmos {__version__}")
     commands = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
 
-    run = commands.add_parser("run", help="run a program on the simulated PUMA 560")
+    run = commands.add_parser("run", help="run a program on a simulated arm (default: the "
+                              "PUMA 560)")
     run.add_argument("program", help="the program file, or - for standard input")
+    _robot_arguments(run)
     run.add_argument("--trace", metavar="OUT.csv", help="write one CSV row per servo tick")
     run.add_argument("--servo-rate", metavar="HZ", type=_rate, default=1000.0,
                      help="servo rate [Hz] (default 1000; the paper ran at 50)")
@@ -98,6 +144,7 @@ def build_parser() -> argparse.ArgumentParser:
     check = commands.add_parser("check", help="parse and compile a program; report every error"
                                 "; with --simulate, run it headless and report its margins")
     check.add_argument("program", help="the program file, or - for standard input")
+    _robot_arguments(check)
     check.add_argument("--simulate", action="store_true",
                        help="run the program headless (as cosmos run) and print its margins "
                        "per line: torques, joint limits, clearances, contact, singularity, "
@@ -113,6 +160,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     repl = commands.add_parser("repl", help="type statements: the arm runs them as they come")
     repl.add_argument("--view", action="store_true", help="show the arm in a web 3D view")
+    _robot_arguments(repl)
     repl.add_argument("--host", default="127.0.0.1",
                       help="the address the view listens on (default 127.0.0.1, this machine)")
     repl.add_argument("--servo-rate", metavar="HZ", type=_rate, default=1000.0,
@@ -124,6 +172,7 @@ def build_parser() -> argparse.ArgumentParser:
                                "clearance, forces; or a sweep's results: a pass/fail map")
     plot.add_argument("trace", help="a trace CSV written by cosmos run --trace, or the results "
                       "of cosmos sweep -o")
+    _robot_arguments(plot)
     plot.add_argument("-o", "--output", metavar="OUT.png", help="the image, written at exactly "
                       "this path, its format from its suffix (default: the trace's name with "
                       ".png)")
@@ -272,11 +321,13 @@ def _check(args: argparse.Namespace, stdin: TextIO, stdout: TextIO, stderr: Text
     given += ["--servo-rate"] if args.servo_rate != 1000.0 else []
     if given and not args.simulate:
         raise CosmosError(f"{given[0]} is an option of check --simulate (give --simulate too)")
+    robot_choice(args)
     source, file = read_program(args.program, stdin)
     if args.simulate:
         return _simulate(args, source, file, stdout)
     with _loading():  # (the tree and the plan of a long program: never collected, as loaded)
-        plan = compile_source(source, file)
+        kinematics = robot_kinematics(load_robot(args))
+        plan = compile_source(source, file, robot=kinematics)
     stdout.write(f"{file}: no errors ({plan.size:,} steps, about "
                  f"{plan.motion_time:.1f} s of motion)\n")
     return OK
@@ -292,13 +343,14 @@ def _simulate(args: argparse.Namespace, source: str, file: str, stdout: TextIO) 
     with _loading():
         from cosmos.lang.compiler import compile_source
 
-        plan = compile_source(source, file, args.servo_rate)
+        robot = load_robot(args)
+        plan = compile_source(source, file, args.servo_rate, robot_kinematics(robot))
         from cosmos.verify import Thresholds, Verifier, render
 
         names = [option[2:].replace("-", "_") for option, _, _ in _THRESHOLDS]
         thresholds = Thresholds(**{name: getattr(args, name) for name in names
                                    if getattr(args, name) is not None})
-        verifier = Verifier(args.servo_rate)
+        verifier = Verifier(args.servo_rate, robot)
     report = verifier.run_plan(plan, file, source.count("\n") + 1, thresholds)
     if args.json:
         stdout.write(json.dumps(report.to_json(), indent=1) + "\n")
@@ -345,8 +397,16 @@ def _run(args: argparse.Namespace, stdin: TextIO, stdout: TextIO, stderr: TextIO
     with _loading():
         from cosmos.lang.compiler import compile_source
 
+    robot_choice(args)
+    if args.robot != "puma560" and (args.eedp != "exact" or args.eedp_file):
+        option = f"--eedp {args.eedp}" if args.eedp != "exact" else "--eedp-file"
+        raise CosmosError(f"{option} is the PUMA 560's: its table and polynomials "
+                          f"approximate that arm's dynamics, not those of '{args.robot}' "
+                          "(leave --eedp out: the EEDPs are computed exactly)")
     source, file = read_program(args.program, stdin)
-    plan = compile_source(source, file, args.servo_rate)
+    with _loading():
+        robot = load_robot(args)
+    plan = compile_source(source, file, args.servo_rate, robot_kinematics(robot))
     with _loading():
         eedp_source = None  # the exact EEDPs; an approximation's module only when asked for
         if args.eedp != "exact" or args.eedp_file:  # (load_source refuses a file for exact)
@@ -358,7 +418,7 @@ def _run(args: argparse.Namespace, stdin: TextIO, stdout: TextIO, stderr: TextIO
         from cosmos.observers.progress import Progress, RealTimePacer
         from cosmos.session import simulated_loop
 
-        loop = simulated_loop(args.servo_rate)
+        loop = simulated_loop(args.servo_rate, robot)
     loop.controller.set_source(eedp_source)
     progress = Progress(stderr)
     trace = None
@@ -479,8 +539,13 @@ def _plot(args: argparse.Namespace, stdin: TextIO, stdout: TextIO, stderr: TextI
     from cosmos.plot import default_output, plot_trace
     from cosmos.sweep.plot import is_results, plot_results
 
-    draw = plot_results if is_results(args.trace) else plot_trace
-    written = draw(args.trace, args.output or default_output(args.trace))
+    output = args.output or default_output(args.trace)
+    if is_results(args.trace):
+        written = plot_results(args.trace, output)
+    else:
+        robot = load_robot(args)  # (the torque limits: a trace does not say which arm)
+        written = plot_trace(args.trace, output) if robot is None else \
+            plot_trace(args.trace, output, robot.torque_limit, robot.name)
     stdout.write(f"{written}\n")
     return OK
 

@@ -21,6 +21,7 @@ import stat
 from pathlib import Path
 
 import numpy as np
+import numpy.typing as npt
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import LineCollection
@@ -59,7 +60,8 @@ def default_output(trace: str | Path) -> Path:
     return Path(trace).with_suffix(".png")
 
 
-def plot_trace(trace: str | Path, output: str | Path) -> Path:
+def plot_trace(trace: str | Path, output: str | Path, torque_limit: npt.ArrayLike | None = None,
+               arm: str = "PUMA 560") -> Path:
     r"""Draw a trace written by ``cosmos run --trace`` as one image and return its path.
 
     The panels share the time axis ``t`` [s]:
@@ -69,7 +71,8 @@ def plot_trace(trace: str | Path, output: str | Path) -> Path:
     (b) the tracking error :math:`\lVert x - x_d \rVert` [mm]; the axis is logarithmic when
         the error spans more than two decades, with the values below the trace's resolution
         (1 µm) drawn at 1 µm;
-    (c) the joint torques as fractions of the PUMA 560's torque limits,
+    (c) the joint torques as fractions of the arm's torque limits (the PUMA 560's unless
+        ``torque_limit`` is given: a trace does not say which arm it is of),
         :math:`\tau_i / \tau_{max,i}`, with the limits as the lines at +-1;
     (d) the least clearance between the arm and an obstacle [mm], with the contact line at 0
         and its minimum marked, or "no obstacles" when the trace has none;
@@ -89,6 +92,8 @@ def plot_trace(trace: str | Path, output: str | Path) -> Path:
         trace: the trace CSV.
         output: the image to write, exactly this path; its format follows the suffix (PNG
             when it has none).
+        torque_limit: the arm's torque limits (n,) [N m] (default: the PUMA 560's).
+        arm: the arm's name, for the error when the trace has another number of joints.
 
     Returns:
         The path of the image written (``output``).
@@ -100,8 +105,9 @@ def plot_trace(trace: str | Path, output: str | Path) -> Path:
     """
     trace, output = Path(trace), Path(output)
     image_format = _check_output(trace, output)
-    data = _load(trace)
-    limit = puma560_spec().torque_limit  # [N m]
+    limit = np.asarray(puma560_spec().torque_limit if torque_limit is None else torque_limit,
+                       dtype=float)  # [N m]
+    data = _load(trace, len(limit), arm)
     t = data["t"]  # [s]
 
     figure = Figure(figsize=FIGURE_SIZE, dpi=DPI, layout="constrained")
@@ -158,12 +164,13 @@ def _write(figure: Figure, output: Path, image_format: str) -> None:
         raise CosmosError(f"cannot write '{output}': {detail}") from None
 
 
-def _load(trace: Path) -> dict[str, np.ndarray]:
-    """The columns drawn, after checking that it is a trace of the PUMA 560 with rows."""
+def _load(trace: Path, n: int, arm: str) -> dict[str, np.ndarray]:
+    """The columns drawn, after checking that it is a trace of an arm of ``n`` joints, with rows."""
     names = read_header(trace)
-    n = len(puma560_spec().torque_limit)
-    if sum(name.startswith("tau") for name in names) != n:
-        raise CosmosError(f"'{trace}' is not a trace of the PUMA 560: it does not have {n} joints")
+    joints = sum(name.startswith("tau") for name in names)
+    if joints != n:
+        raise CosmosError(f"'{trace}' is not a trace of the {arm}: it has {joints} joints, "
+                          f"not {n} (give the arm it is of with --robot)")
     wanted = ["t", "line", "x", "y", "z", "xd", "yd", "zd", *(f"tau{i + 1}" for i in range(n)),
               "clearance", *PUSH_COLUMNS]
     wanted += [name for name in (*CONTACT_COLUMNS, *PRESS_COLUMNS) if name in names]

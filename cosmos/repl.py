@@ -48,7 +48,8 @@ from cosmos.lang.parser import expected_after, open_blocks, parse_all
 from cosmos.lang.units import UNITS
 from cosmos.observers.progress import RealTimePacer
 from cosmos.plan import plan as P
-from cosmos.robot import puma560_spec
+from cosmos.robot import Robot, puma560_spec
+from cosmos.robot.kinematics import kinematics_of
 from cosmos.session import simulated_loop
 
 FILE = "<repl>"
@@ -236,6 +237,8 @@ class Session:
         stdout: where PRINT and the meta-commands write.
         stderr: where errors go.
         observers: more observers of the servo loop (the 3D view).
+        robot: the arm (:func:`cosmos.robot.load`; default: the PUMA 560). Each restart of
+            the session drives a fresh copy of it.
 
     Attributes:
         failures: how many entries have failed so far.
@@ -244,8 +247,9 @@ class Session:
     """
 
     def __init__(self, rate: float = 1000.0, *, stdout: TextIO, stderr: TextIO,
-                 observers: Iterable[Any] = ()) -> None:
+                 observers: Iterable[Any] = (), robot: Robot | None = None) -> None:
         self.rate = rate
+        self.robot = robot
         self.stdout, self.stderr = stdout, stderr
         self._observers = list(observers)
         self.lines: list[str] = []  # everything typed, for line numbers and carets
@@ -258,10 +262,12 @@ class Session:
         self._start()
 
     def _start(self) -> None:
-        self.loop = simulated_loop(self.rate)
+        robot = self.robot.copy() if self.robot is not None else None
+        self.loop = simulated_loop(self.rate, robot)
         self.loop.observers.extend(self._observers)
         self.interpreter = Interpreter(self.loop, stdout=self.stdout)
-        self.compiler = Compiler(S.Program((), "", FILE), puma560_spec(), self.rate)
+        arm = puma560_spec() if robot is None else kinematics_of(robot)
+        self.compiler = Compiler(S.Program((), "", FILE), arm, self.rate)
         self.runner = Runner(self.interpreter)
 
     def close(self) -> None:
@@ -817,12 +823,16 @@ def run_repl(args: argparse.Namespace, stdin: TextIO, stdout: TextIO, stderr: Te
     observers: list[Any] = []
     view = session = None
     restore: Callable[[], None] = lambda: None  # noqa: E731
+    from cosmos.cli import load_robot
+
+    robot = load_robot(args)  # (a bad arm: the command's error, exit 2, before anything)
     try:
         if getattr(args, "view", False):
             from cosmos.observers.view import View, exposure_warning
             from cosmos.robot import puma560
 
-            view = View(puma560(), serve=True, host=args.host)
+            view = View(robot.copy() if robot is not None else puma560(), serve=True,
+                        host=args.host)
             if view.url:
                 stderr.write(f"view: {view.url}\n")
                 warning = exposure_warning(args.host, view.url, starts_run=False)
@@ -830,7 +840,8 @@ def run_repl(args: argparse.Namespace, stdin: TextIO, stdout: TextIO, stderr: Te
                     stderr.write(warning + "\n")
                 stderr.flush()
             observers.append(view)
-        session = Session(args.servo_rate, stdout=stdout, stderr=stderr, observers=observers)
+        session = Session(args.servo_rate, stdout=stdout, stderr=stderr, observers=observers,
+                          robot=robot)
         session.scripted = not (_terminal(stdin) and _terminal(stdout))
         restore = _catch_sigint(session)
         if session.scripted:

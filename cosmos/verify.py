@@ -243,17 +243,27 @@ class Verifier:
 
     Args:
         servo_rate: the servo rate [Hz] (``cosmos run``'s default, 1000).
+        robot: the arm: a :class:`cosmos.robot.Robot`, a name or URDF path for
+            :func:`cosmos.robot.load` (with ``tool_frame``), or None for the PUMA 560.
+        tool_frame: with a URDF path, the frame of its flange.
 
     The kernels are loaded here (a short motion is run, and the arm put back at its start),
     so that every :meth:`run` costs the program's simulation and nothing more.
     """
 
-    def __init__(self, servo_rate: float = 1000.0) -> None:
+    def __init__(self, servo_rate: float = 1000.0, robot: Any = None,
+                 tool_frame: str | None = None) -> None:
         from cosmos.observers.margins import Margins
+        from cosmos.robot.kinematics import kinematics_of
         from cosmos.session import simulated_loop
 
+        if isinstance(robot, str):
+            from cosmos.robot import load
+
+            robot = load(robot, tool_frame) if robot != "puma560" else None
         self.servo_rate = float(servo_rate)
-        self.loop = simulated_loop(self.servo_rate)
+        self.loop = simulated_loop(self.servo_rate, robot)
+        self.kinematics = kinematics_of(self.loop.controller.robot)
         self.margins = Margins()
         self._start = _Start(self.loop)
         self.run("MOVE BY (0, 0, 0.001) IN 0.05 S\n", "<warm-up>")
@@ -269,7 +279,7 @@ class Verifier:
         from cosmos.lang.compiler import compile_source
 
         try:
-            plan = compile_source(source, file, self.servo_rate)
+            plan = compile_source(source, file, self.servo_rate, self.kinematics)
         except ProgramErrors as errors:
             first = errors.errors[0]
             return Report(file, BAD_PROGRAM, first.line, first.message, first.column,

@@ -19,7 +19,7 @@ import numpy as np
 import pinocchio as pin
 
 from cosmos.errors import ArgumentError
-from cosmos.robot.spec import Capsule
+from cosmos.robot.spec import ArmKinematics, Capsule
 from cosmos.robot.workspace import ChainWorkspace
 
 if TYPE_CHECKING:
@@ -126,7 +126,7 @@ class ModelKinematics:
         return tuple(tuple(float(v) for v in row) for row in T)  # type: ignore[return-value, misc]
 
 
-def kinematics_of(robot: Robot) -> object:
+def kinematics_of(robot: Robot) -> ArmKinematics | ModelKinematics:
     """What the compiler reads of ``robot``: the PUMA's table, or :class:`ModelKinematics`."""
     from cosmos.robot.spec import ArmSpec
 

@@ -48,11 +48,16 @@ def add_arguments(parser: argparse.ArgumentParser, rate: Any, count: Any) -> Non
                         help="one row per variant, as .parquet or .csv")
     parser.add_argument("--servo-rate", metavar="HZ", type=rate, default=1000.0,
                         help="servo rate [Hz] (default 1000)")
+    parser.add_argument("--robot", metavar="ARM", default="puma560",
+                        help="the arm: puma560 (default), panda, ur5, or the path of a .urdf "
+                        "file")
+    parser.add_argument("--tool-frame", metavar="NAME", default=None,
+                        help="with --robot PATH.urdf, the URDF frame the flange is at")
 
 
 def main(args: argparse.Namespace, stdin: TextIO, stdout: TextIO, stderr: TextIO) -> int:
     """Run ``cosmos sweep``; returns its exit status."""
-    from cosmos.cli import read_program
+    from cosmos.cli import read_program, robot_choice
     from cosmos.sweep.results import Results, check_output, summary
     from cosmos.sweep.variants import Sweep, SweepError, parse_setting
 
@@ -61,6 +66,11 @@ def main(args: argparse.Namespace, stdin: TextIO, stdout: TextIO, stderr: TextIO
         raise SweepError("--seed draws the values of --samples: give --samples N too")
     settings = [parse_setting(text, sampled=sampled) for text in args.settings]
     output = check_output(args.output) if args.output else None
+    robot = robot_choice(args)
+    if robot != ("puma560", None):
+        from cosmos.robot import load
+
+        load(*robot)  # (a bad arm: the command's error, before a cluster starts)
     source, file = read_program(args.program, stdin)
     seed = args.seed if args.seed is not None else secrets.randbelow(2**31)
     sweep = Sweep(source, file, settings, samples=args.samples, seed=seed if sampled else None)
@@ -72,7 +82,7 @@ def main(args: argparse.Namespace, stdin: TextIO, stdout: TextIO, stderr: TextIO
                                if getattr(args, name, None) is not None})
     with _cluster(args, stderr) as (client, workers):
         run = run_sweep(sweep, client, servo_rate=args.servo_rate, thresholds=thresholds,
-                        progress=stderr)
+                        progress=stderr, robot=robot)
         results = Results.of(sweep, run)
         unwritten = None
         if output is not None:  # (written before the cluster closes: a stuck close loses none)

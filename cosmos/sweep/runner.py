@@ -77,7 +77,8 @@ def local_cluster(workers: int) -> Any:
                             preload=["cosmos.sweep.local_worker"])  # (Ctrl-C: the client's)
 
 
-def verify_variant(source: str, file: str, servo_rate: float, thresholds: Any) -> Outcome:
+def verify_variant(source: str, file: str, servo_rate: float, thresholds: Any,
+                   robot: tuple[str, str | None] = ("puma560", None)) -> Outcome:
     """The task: check one variant's text on this worker with its Verifier.
 
     The Verifier (an arm built and its kernels loaded) is the worker's state, made on the
@@ -87,10 +88,10 @@ def verify_variant(source: str, file: str, servo_rate: float, thresholds: Any) -
     from cosmos.verify import Verifier
 
     verifiers = _verifiers()
-    key = (servo_rate, threading.get_ident())
+    key = (servo_rate, robot, threading.get_ident())
     verifier = verifiers.get(key)
     if verifier is None:
-        verifier = verifiers[key] = Verifier(servo_rate=servo_rate)
+        verifier = verifiers[key] = Verifier(servo_rate, *robot)
     report = verifier.run(source, file, thresholds)
     return int(report.status), report.line, report.reason, dict(report.margins())
 
@@ -133,7 +134,8 @@ Task = Callable[..., Outcome]
 def run_sweep(sweep: Sweep, client: Client, *, servo_rate: float = 1000.0,
               thresholds: Any = None, task: Task = verify_variant,
               on_outcome: Callable[[int, Outcome], None] | None = None,
-              progress: TextIO | None = None) -> SweepRun:
+              progress: TextIO | None = None,
+              robot: tuple[str, str | None] = ("puma560", None)) -> SweepRun:
     """Run every variant of ``sweep`` on the cluster of ``client``; rows stream back.
 
     Args:
@@ -146,6 +148,8 @@ def run_sweep(sweep: Sweep, client: Client, *, servo_rate: float = 1000.0,
             returning an :data:`Outcome` (:func:`verify_variant`; another for tests).
         on_outcome: called with each variant's index and outcome as it arrives.
         progress: a terminal to draw a progress line on, or None.
+        robot: the arm's name or URDF path and its tool frame (:func:`cosmos.robot.load`),
+            passed to ``task`` as a fifth argument when it is not the PUMA 560.
 
     Returns:
         The outcomes gathered; after a Ctrl-C (``interrupted``), those that had finished.
@@ -176,8 +180,9 @@ def run_sweep(sweep: Sweep, client: Client, *, servo_rate: float = 1000.0,
             if index is None:
                 return None
         attempt = deaths.get(index, 0)
+        arm = () if robot == ("puma560", None) else (robot,)
         future = client.submit(task, sweep.variant(index), sweep.file, servo_rate, thresholds,
-                               key=f"cosmos-variant-{token}-{index}-{attempt}", pure=False)
+                               *arm, key=f"cosmos-variant-{token}-{index}-{attempt}", pure=False)
         pending[str(future.key)] = (index, future)
         return future
 
