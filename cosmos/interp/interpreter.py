@@ -554,9 +554,22 @@ class Interpreter:
         self._hold_setpoint()
 
     def _set_posture(self, step: P.SetPosture) -> None:
-        """POSTURE: the null space holds ``q`` from now on (an ORIENT FREE move keeps it)."""
-        self.controller.set_posture(np.array(step.q, dtype=float))
+        """POSTURE: the null space holds ``q`` from now on (an ORIENT FREE move keeps it).
+
+        The posture goes from the one held to ``q`` on the quintic profile of a MOVE JOINTS
+        without IN (peak joint rate :attr:`Tolerances.joint_rate`), the task holding its
+        set-point: a step would kick the null space as hard as its gains allow, and the
+        arm's nonlinear terms at that speed disturb the task more than a smooth swing does.
+        """
+        q_start = self.controller.posture.copy()
+        q_goal = np.array(step.q, dtype=float)  # (the plan's tuple, checked by the compiler)
+        spread = float(np.abs(q_goal - q_start).max())
+        duration = max(PROFILE_PEAK * spread / self.tol.joint_rate, self.tol.min_duration)
         self.posture_given = True
+        for samples in chunks(JointMove(q_start, q_goal, duration), self.rate):
+            for sample in samples:
+                self.controller.set_posture(sample[0])
+                self._tick()
 
     def _set_gains(self, step: P.SetGains) -> None:
         from cosmos.control.setpoint import Gains
