@@ -359,3 +359,135 @@ def test_the_controllers_null_space_torque_leaves_the_task_acceleration_alone():
     assert np.linalg.norm(difference) > 0.1  # [N m] it acts
     effect = J @ np.linalg.solve(A, difference)
     assert np.linalg.norm(effect) < 1e-9 * np.linalg.norm(np.linalg.solve(A, difference))
+
+
+# ---------------------------------------------------------------------- the links' capsules
+
+
+def collision_points(robot, q):
+    """Each joint's collision vertices (base frame, at ``q``), from the file anew: {joint: (k, 3)}.
+
+    (The Panda's fingers are boxes: their corners.)"""
+    from cosmos.robot.urdf import geometry
+
+    full = pin.buildModelFromUrdf(robot.spec.path)
+    locked = [full.getJointId(name) for name in robot.spec.locked]
+    geom = geometry(full, robot.spec.path, pin.GeometryType.COLLISION, locked)
+    data = robot.model.createData()
+    pin.forwardKinematics(robot.model, data, q)
+    points = {}
+    for obj in geom.geometryObjects:
+        oMg = data.oMi[obj.parentJoint] * obj.placement
+        shape = obj.geometry
+        if hasattr(shape, "vertices"):
+            local = np.asarray(shape.vertices()) * obj.meshScale
+        else:
+            local = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]
+                             ) * shape.halfSide
+        points.setdefault(obj.parentJoint, []).append(local @ oMg.rotation.T + oMg.translation)
+    return {joint: np.vstack(p) for joint, p in points.items()}
+
+
+def segment_distances(points, a, b):
+    t = np.clip((points - a) @ (b - a) / ((b - a) @ (b - a)), 0.0, 1.0)
+    return np.linalg.norm(points - (a + t[:, None] * (b - a)), axis=1)
+
+
+def test_each_link_has_a_capsule_along_it_holding_every_vertex_of_its_collision_mesh(arm):
+    """One capsule per link (the base's unprotected); its segment parallel to the line of its
+    joint origins (the joint's axis where they meet), the joint origins and every collision
+    vertex of the link inside it (to 0.1 mm, its radius being rounded up to it), 2-15 cm."""
+    capsules = arm.spec.capsules
+    model = arm.model
+    assert len(capsules) == arm.nv + 1
+    assert [c.protected for c in capsules] == [False] + [True] * arm.nv
+    assert set(arm.spec.sources) == {"collision"}
+    rng = np.random.default_rng(3)
+    for q in (arm.posture("home"), rng.uniform(arm.lower, arm.upper)):
+        data = model.createData()
+        pin.framesForwardKinematics(model, data, q)
+        vertices = collision_points(arm, q)
+        for joint, capsule in enumerate(capsules):
+            start = data.oMf[model.getFrameId(capsule.start)].translation
+            end = data.oMf[model.getFrameId(capsule.end)].translation
+            assert model.frames[model.getFrameId(capsule.end)].parentJoint == joint
+            a = data.oMi[joint].translation
+            b = (data.oMi[joint + 1].translation if joint < arm.nv
+                 else data.oMf[arm.flange_frame].translation)
+            if np.linalg.norm(b - a) > 0.01:
+                along = (b - a) / np.linalg.norm(b - a)
+            else:  # (the Panda's joints 1 and 2, 5 and 6 share their origins)
+                along = data.oMi[joint].rotation[:, 2]
+            u = (end - start) / np.linalg.norm(end - start)
+            assert abs(u @ along) == pytest.approx(1.0, abs=1e-9)
+            assert segment_distances(np.array([a, b]), start, end).max() <= capsule.radius
+            farthest = segment_distances(vertices[joint], start, end).max()
+            assert farthest <= capsule.radius <= farthest + 1e-4 + 1e-12
+            assert 0.02 <= capsule.radius <= 0.15
+
+
+def test_a_link_without_geometry_has_a_capsule_from_its_inertia(tmp_path):
+    """The small arm has no geometry: r = sqrt(2 I_u / m) about its segment (0.01 kg m^2 and
+    1 kg: 0.1414 m), from joint origin to joint origin; its base link (no mass) none."""
+    robot = load(urdf(tmp_path))
+    assert robot.spec.sources == ("inertia", "inertia")
+    assert [c.name for c in robot.spec.capsules] == ["link1", "link2"]
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, np.zeros(2))
+    first = robot.spec.capsules[0]
+    assert first.radius == pytest.approx(math.sqrt(2 * 0.01 / 1.0), abs=1e-4)
+    assert data.oMf[robot.model.getFrameId(first.start)].translation == pytest.approx(
+        [0, 0, 0.2])
+    assert data.oMf[robot.model.getFrameId(first.end)].translation == pytest.approx(
+        [0, 0, 0.4])
+
+
+def test_the_panda_keeps_its_forearm_off_a_ball_it_passes_and_arrives():
+    """A ball 3 cm round beside the forearm (within the 10 cm margin) while the tool moves
+    15 cm along x: the forearm comes within the margin, never touches, and the tool arrives
+    within 3 mm (the field still pushes at the end)."""
+    from cosmos.control.shapes import obstacle_row
+    from cosmos.plan.trajectory import CartesianLine
+
+    panda = load("panda")
+    home = panda.posture("home")
+    arm, controller = Simulator(panda, q0=home), OperationalSpaceController(panda)
+    controller.set_posture(home)
+    controller.obstacles.add("ball", obstacle_row("sphere", (0.15, -0.17, 0.70), radius=0.03))
+    loop = ServoLoop(controller, arm)
+    p0, quat0 = pose_of(panda, home)
+    p1 = p0 + [0.15, 0.0, 0.0]
+    rows = CartesianLine(p0, quat0, p1, quat0, 1.5).samples(1000.0)
+    least, nearest = math.inf, set()
+    for k in range(2000):
+        loop.setpoint.cartesian[:] = rows[min(k, len(rows) - 1)]
+        loop.tick()
+        least = min(least, controller.clearance)
+        nearest.add(controller.capsule_names[int(np.argmin(controller.clearances[:, 0]))])
+    assert 0.0 < least < 0.10
+    assert nearest == {"panda_link4"}  # the forearm
+    assert np.linalg.norm(controller.eedp.position - p1) < 3e-3
+
+
+def test_the_panda_s_links_are_watched_against_a_surface():
+    """A table 1 cm above the lowest protected link (not the hand's): that link is 1 cm in it;
+    a table 1 cm below it touches none."""
+    panda = load("panda")
+    home = panda.posture("home")
+    model, data = panda.model, panda.model.createData()
+    pin.framesForwardKinematics(model, data, home)
+    tool_joint = model.frames[panda.tool_frame].parentJoint
+    lowest = {}
+    for capsule in panda.spec.capsules:
+        end = model.getFrameId(capsule.end)
+        if capsule.protected and model.frames[end].parentJoint != tool_joint:
+            ends = [data.oMf[model.getFrameId(capsule.start)], data.oMf[end]]
+            lowest[capsule.name] = min(p.translation[2] for p in ends) - capsule.radius
+    link = min(lowest, key=lowest.get)
+    arm = Simulator(panda, q0=home)
+    arm.add_surface("table", "plane", (0.0, 0.0, lowest[link] - 0.01), normal=(0, 0, 1))
+    assert arm.collision is None
+    arm.remove_surface("table")
+    arm.add_surface("table", "plane", (0.0, 0.0, lowest[link] + 0.01), normal=(0, 0, 1))
+    assert arm.collision is not None and arm.collision.link == link
+    assert arm.collision.depth == pytest.approx(0.01, abs=1e-6)

@@ -20,8 +20,11 @@ refused with a :class:`cosmos.errors.CosmosError` naming the joint and what is m
 zero, as Pinocchio's parser leaves it) and friction (zero). HOME is the arm's rest posture,
 :data:`HOME`; for a file, all zeros, each clipped into its joint's range.
 
-**Capsules** (the links' bodies for obstacle avoidance and contact) are not built for these
-arms yet: their ``capsules`` are empty.
+**Capsules** (the links' bodies, for obstacle avoidance, the simulator's link contact and
+the PUMA-style view) are built from the model, one per link of the chain and one for the base
+link (the link no joint moves, ``protected=False`` as the PUMA's column); see :func:`_capsule`
+and docs/robots.md for the rule. Their ends are OP_FRAMEs added to the model,
+``<link>_capsule_start`` and ``<link>_capsule_end``, on the joint that moves the link.
 """
 
 from __future__ import annotations
@@ -85,7 +88,10 @@ class UrdfArm:
         speed_limit: velocity limits (n,) [rad/s].
         viscous_friction, coulomb_friction: zeros (n,) and (n, 2): a URDF gives none.
         postures: named postures (``home``), each (n,) [rad].
-        capsules: the links' bodies (none yet, see the module's description).
+        capsules: the links' bodies (see the module's description).
+        locked: the joints of the file that are locked (off the chain), by name.
+        sources: for each capsule, what its radius was taken from (``collision``, ``visual``
+            or ``inertia``).
     """
 
     name: str
@@ -101,6 +107,8 @@ class UrdfArm:
     coulomb_friction: np.ndarray
     postures: dict[str, np.ndarray]
     capsules: tuple[Capsule, ...] = field(default=())
+    locked: tuple[str, ...] = ()
+    sources: tuple[str, ...] = ()
     dh: None = None  # (no DH table: the model is the description)
 
     @property
@@ -223,6 +231,8 @@ def read(path: Path, tool_frame: str | None = None, name: str | None = None
                              pin.FrameType.OP_FRAME))
     model.addFrame(pin.Frame("tool", parent.parentJoint, model.getFrameId("flange"), placement,
                              pin.FrameType.OP_FRAME))
+    locked_names = tuple(full.names[j] for j in locked)
+    capsules, sources = _capsules(full, model, path, locked)
     n = model.nv
     lower = model.lowerPositionLimit.copy()
     upper = model.upperPositionLimit.copy()
@@ -232,7 +242,7 @@ def read(path: Path, tool_frame: str | None = None, name: str | None = None
         joints=tuple(model.names[1:]), flange=flange_name, lower=lower, upper=upper,
         torque_limit=model.effortLimit.copy(), speed_limit=model.velocityLimit.copy(),
         viscous_friction=np.zeros(n), coulomb_friction=np.zeros((n, 2)),
-        postures={"home": home})
+        postures={"home": home}, capsules=capsules, locked=locked_names, sources=sources)
     return arm, model
 
 
@@ -329,3 +339,212 @@ def _check_inertias(model: pin.Model, path: Path, q: np.ndarray) -> None:
         raise RobotFileError(path, f"its joint-space inertia is singular (smallest eigenvalue "
                              f"{smallest:.3g}): a link lacks <inertial> inertia about its "
                              "joint's axis")
+
+
+# -- the links' capsules ----------------------------------------------------------------------
+
+#: A capsule's radius from a link's inertia is kept within these bounds [m].
+INERTIA_RADIUS = (0.02, 0.15)
+_SHORT = 0.01  # a link whose joint origins are closer than this [m] lies along its joint axis
+
+
+def mesh_dirs(path: str | os.PathLike[str]) -> list[str]:
+    """Where a file's ``package://`` meshes are looked for.
+
+    Example-robot-data's share folder, then the folders two and three levels above the file
+    (``PKG/urdf/arm.urdf`` gives the folder that holds ``PKG``).
+    """
+    here = Path(path).resolve().parent
+    try:
+        dirs = package_dirs()
+    except CosmosError:
+        dirs = []
+    return dirs + [str(here.parent), str(here.parent.parent)]
+
+
+def geometry(full: pin.Model, path: str | os.PathLike[str], kind: pin.GeometryType,
+             locked: list[int]) -> pin.GeometryModel | None:
+    """The file's COLLISION or VISUAL geometry, reduced as the model is.
+
+    None if its meshes cannot be loaded (a file with no geometry gives an empty one).
+    """
+    try:
+        geom = pin.buildGeomFromUrdf(full, str(path), kind, package_dirs=mesh_dirs(path))
+    except (ValueError, RuntimeError, OSError):
+        return None
+    if locked:
+        _, (geom,) = pin.buildReducedModel(full, [geom], locked, pin.neutral(full))
+    return geom
+
+
+def _points(geom: pin.GeometryModel, placements: list[pin.SE3], joint: int
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """The points (k, 3) [m, base frame] bounding the geometry on ``joint``, each with a pad.
+
+    Every point of the geometry is within its pad [m] of one of them.
+
+    A mesh gives its vertices (pad 0), a box its corners (0), a sphere its centre (its
+    radius), a cylinder or a capsule its two axis ends (its radius).
+    """
+    import coal
+
+    points, pads = [np.zeros((0, 3))], [np.zeros(0)]
+    for obj, oMg in zip(geom.geometryObjects, placements, strict=True):
+        if obj.parentJoint != joint:
+            continue
+        shape = obj.geometry
+        if isinstance(shape, coal.BVHModelBase):
+            local, pad = np.asarray(shape.vertices()) * obj.meshScale, 0.0
+        elif isinstance(shape, coal.ConvexBase):
+            local, pad = np.asarray(shape.points()) * obj.meshScale, 0.0
+        elif isinstance(shape, coal.Box):
+            local = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1)
+                              for z in (-1, 1)]) * shape.halfSide
+            pad = 0.0
+        elif isinstance(shape, coal.Sphere):
+            local, pad = np.zeros((1, 3)), shape.radius
+        elif isinstance(shape, coal.Cylinder | coal.Capsule):
+            local = np.array([[0.0, 0.0, -shape.halfLength], [0.0, 0.0, shape.halfLength]])
+            pad = shape.radius
+        else:  # a plane, a height field...: no body
+            continue
+        points.append(local @ oMg.rotation.T + oMg.translation)
+        pads.append(np.full(len(local), float(pad)))
+    return np.vstack(points), np.concatenate(pads)
+
+
+def _distances(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The distance of each point (k, 3) from the segment a-b [m]."""
+    ab = b - a
+    squared = float(ab @ ab)
+    t = np.clip((points - a) @ ab / squared, 0.0, 1.0) if squared > 0 else np.zeros(len(points))
+    return np.linalg.norm(points - (a + t[:, None] * ab), axis=1)
+
+
+def _capsule(points: np.ndarray, pads: np.ndarray, a: np.ndarray, b: np.ndarray,
+             axis: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    r"""The segment (its two ends, base frame [m]) and radius [m] of a link's capsule.
+
+    The segment is parallel to the link: to the line from its joint's origin ``a`` to the
+    next joint's origin ``b`` (the flange's for the last link), or to its joint's ``axis``
+    where the two are closer than 1 cm. Across, it passes through the centre of the smallest
+    circle enclosing the points' projections on the plane normal to it (Badoiu and
+    Clarkson's iteration), rather than through ``a``, where the joint housings make a link
+    lopsided (the UR5's upper arm). Along, it spans the joint origins' projections, and the
+    points' projections less the radius ``r_perp`` of that circle (the ends' hemispheres
+    cover the rest). The radius is then the largest of the points' distances from the
+    segment plus their pads, and of the joint origins' (so the chain's capsules meet).
+    """
+    length = float(np.linalg.norm(b - a))
+    u = (b - a) / length if length >= _SHORT else axis
+    w = points - a
+    s = w @ u
+    across = w - s[:, None] * u
+    centre = across.mean(axis=0)
+    for k in range(200):
+        far = across[np.argmax(np.linalg.norm(across - centre, axis=1) + pads)]
+        centre = centre + (far - centre) / (k + 2)
+    reach = float(np.max(np.linalg.norm(across - centre, axis=1) + pads))
+    ends = [0.0, float((b - a) @ u)]
+    low = min(*ends, float(np.min(s - pads)) + reach)
+    high = max(*ends, float(np.max(s + pads)) - reach)
+    start, end = a + centre + low * u, a + centre + high * u
+    radius = max(float(np.max(_distances(points, start, end) + pads)),
+                 float(np.max(_distances(np.array([a, b]), start, end))))
+    return start, end, radius
+
+
+def _inertia_capsule(inertia: pin.Inertia, oMi: pin.SE3, a: np.ndarray, b: np.ndarray,
+                     axis: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    r"""A capsule from the joint origins and the link's inertia, for a link with no geometry.
+
+    The segment is from ``a`` to ``b`` (along ``axis`` from ``a`` by the centre of mass's
+    projection where they are closer than 1 cm); the radius that of a solid cylinder of the
+    link's mass with its moment about that line through the centre of mass,
+    :math:`r = \sqrt{2 I_u / m}`, within :data:`INERTIA_RADIUS`.
+    """
+    length = float(np.linalg.norm(b - a))
+    u = (b - a) / length if length >= _SHORT else axis
+    moment = float(u @ (oMi.rotation @ inertia.inertia @ oMi.rotation.T) @ u)
+    radius = float(np.clip(math.sqrt(max(2.0 * moment / inertia.mass, 0.0)), *INERTIA_RADIUS))
+    if length < _SHORT:
+        com = oMi.act(inertia.lever)
+        b = a + u * float((com - a) @ u)
+    return a, b, radius
+
+
+def _capsules(full: pin.Model, model: pin.Model, path: str | os.PathLike[str],
+              locked: list[int]) -> tuple[tuple[Capsule, ...], tuple[str, ...]]:
+    """The links' capsules of the reduced ``model`` (its frames for their ends are added).
+
+    Each link's radius comes from its collision geometry, or its visual geometry where it has
+    no collision geometry, or its inertia where it has neither (see :func:`_capsule`).
+    """
+    data = model.createData()
+    q = np.clip(pin.neutral(model), model.lowerPositionLimit, model.upperPositionLimit)
+    pin.framesForwardKinematics(model, data, q)
+    kinds = [("collision", pin.GeometryType.COLLISION), ("visual", pin.GeometryType.VISUAL)]
+
+    @functools.cache
+    def loaded(which: int) -> tuple[pin.GeometryModel | None, list[pin.SE3]]:
+        """The collision (0) or the visual (1) geometry, and its objects' placements.
+
+        Each is loaded when a link needs it (the visual meshes take a second).
+        """
+        geom = geometry(full, path, kinds[which][1], locked)
+        if geom is None:
+            return None, []
+        return geom, [data.oMi[o.parentJoint] * o.placement for o in geom.geometryObjects]
+    flange = data.oMf[model.getFrameId("flange")].translation
+    capsules, sources = [], []
+    for joint in range(model.njoints):
+        oMi = data.oMi[joint]
+        a = oMi.translation.copy()
+        b = (data.oMi[joint + 1].translation if joint + 1 < model.njoints else flange).copy()
+        axis = _axis(model, joint, oMi) if joint > 0 else np.array([0.0, 0.0, 1.0])
+        link = _link_name(model, joint)
+        for which in range(len(kinds)):
+            geom, placements = loaded(which)
+            if geom is None:
+                continue
+            points, pads = _points(geom, placements, joint)
+            if len(points):
+                start, end, radius = _capsule(points, pads, a, b, axis)
+                source = kinds[which][0]
+                link = next(model.frames[o.parentFrame].name for o in geom.geometryObjects
+                            if o.parentJoint == joint)
+                break
+        else:
+            if joint == 0:  # a base with neither geometry nor mass: nothing to keep away
+                continue
+            source = "inertia"
+            start, end, radius = _inertia_capsule(model.inertias[joint], oMi, a, b, axis)
+        names = []
+        for side, point in (("start", start), ("end", end)):
+            name = f"{link}_capsule_{side}"
+            placement = pin.SE3(np.eye(3), oMi.actInv(point))
+            model.addFrame(pin.Frame(name, joint, model.getFrameId(model.names[joint])
+                                     if joint > 0 else 0, placement, pin.FrameType.OP_FRAME))
+            names.append(name)
+        radius = math.ceil(radius * 1e4) / 1e4  # [m], to 0.1 mm, up
+        capsules.append(Capsule(link, names[0], names[1], radius, joint > 0))
+        sources.append(source)
+    return tuple(capsules), tuple(sources)
+
+
+def _axis(model: pin.Model, joint: int, oMi: pin.SE3) -> np.ndarray:
+    """The axis of a revolute ``joint`` in the base frame, at the placement ``oMi``."""
+    kind = model.joints[joint].shortname()
+    local = {"JointModelRX": np.array([1.0, 0.0, 0.0]), "JointModelRY": np.array([0.0, 1.0, 0.0]),
+             "JointModelRZ": np.array([0.0, 0.0, 1.0])}.get(kind)
+    if local is None:
+        local = np.asarray(model.joints[joint].extract().axis, dtype=float)
+    return oMi.rotation @ local
+
+
+def _link_name(model: pin.Model, joint: int) -> str:
+    """The URDF link that ``joint`` moves (the first body frame on it)."""
+    for frame in model.frames:
+        if frame.parentJoint == joint and frame.type == pin.FrameType.BODY:
+            return str(frame.name)
+    return f"link_{model.names[joint]}"
