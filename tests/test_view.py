@@ -614,3 +614,49 @@ def save_picture(path: Path) -> None:
 
 if __name__ == "__main__":
     save_picture(Path(sys.argv[1] if len(sys.argv) > 1 else "docs/images/view.png"))
+
+
+# -- an arm of a URDF file: its own meshes ------------------------------------------------------
+
+
+def test_the_panda_is_drawn_with_its_own_meshes_where_pinocchio_places_them(tmp_path) -> None:
+    """Each geometry of the Panda's visual model (built here anew from the file, the fingers
+    locked) is one mesh object holding its file's data, placed at Pinocchio's oMg (to 1e-9) at
+    a configuration off HOME; no capsule is drawn."""
+    import pinocchio as pin
+
+    from cosmos.control import OperationalSpaceController, TaskMode
+    from cosmos.robot import load
+    from cosmos.robot.urdf import package_dirs
+
+    panda = load("panda")
+    full = pin.buildModelFromUrdf(panda.spec.path)
+    visual = pin.buildGeomFromUrdf(full, panda.spec.path, pin.GeometryType.VISUAL,
+                                   package_dirs=package_dirs())
+    fingers = [full.getJointId(name) for name in ("panda_finger_joint1", "panda_finger_joint2")]
+    reduced, (visual,) = pin.buildReducedModel(full, [visual], fingers, pin.neutral(full))
+    q = panda.posture("home") + np.linspace(-0.4, 0.4, 7)
+    data, placements = reduced.createData(), pin.GeometryData(visual)
+    pin.forwardKinematics(reduced, data, q)
+    pin.updateGeometryPlacements(reduced, data, visual, placements)
+
+    out = tmp_path / "panda.html"
+    view = View(panda, serve=False, record=out, record_fps=1000.0)
+    loop = SimpleNamespace(controller=OperationalSpaceController(panda),
+                           arm=SimpleNamespace(q=q, force=np.zeros(3)), mode=TaskMode.POSE,
+                           rate=1000.0, t=0.0)
+    for _ in range(3):
+        view.on_tick(loop)
+    for obj, oMg in zip(visual.geometryObjects, placements.oMg, strict=True):
+        path = f"/meshcat/arm/{obj.name}"
+        matrix = view._matrices[view._paths.index(path)]
+        assert np.abs(matrix - oMg.homogeneous).max() < 1e-9
+    view.close()
+    objects = {c["path"]: c["object"] for c in commands_of(out) if c["type"] == "set_object"}
+    meshes = [p for p in objects if p.startswith("/meshcat/arm/") and "tool_frame" not in p]
+    assert sorted(meshes) == sorted(f"/meshcat/arm/{o.name}" for o in visual.geometryObjects)
+    assert len(meshes) == 11  # 8 links, the hand and the two fingers
+    for obj in visual.geometryObjects:
+        geometry = objects[f"/meshcat/arm/{obj.name}"]["geometries"][0]
+        assert geometry["type"] == "_meshfile" and geometry["format"] == "dae"
+        assert geometry["data"] == Path(obj.meshPath).read_text()

@@ -2,8 +2,14 @@
 
 :class:`View` watches the servo loop and draws, with Meshcat (three.js in the browser):
 
-- the arm from its model: each link's capsule (``robot.spec.capsules``) as a cylinder with a
-  sphere at each joint, placed from the model's frames, and a triad at the tool point;
+- the arm from its model: an arm loaded from a URDF file (:func:`cosmos.robot.load`) with its
+  own meshes, each geometry of the file's visual model (Pinocchio's, reduced as the arm's
+  model is) sent once as Meshcat's ``DaeMeshGeometry``, ``StlMeshGeometry`` or
+  ``ObjMeshGeometry`` of the mesh file (or a ``Box``, ``Sphere`` or ``Cylinder``) and placed
+  at every frame where Pinocchio's ``updateGeometryPlacements`` puts it; the PUMA (or an arm
+  whose meshes cannot be loaded) as each link's capsule (``robot.spec.capsules``), a
+  cylinder with a sphere at each joint, placed from the model's frames; a triad at the tool
+  point;
 - the tool point's set-point (a small green sphere; hidden during joint moves);
 - the active compliance constraint, translucent: a line, a plane, a circle or a sphere;
 - the obstacles, translucent red, each with a shell for its margin, following their SHIFTs;
@@ -432,6 +438,77 @@ def _floor(half: float = 1.2, step: float = 0.2) -> Any:
     points = np.hstack([points, np.zeros((len(points), 1))])
     return LineSegments(PointsGeometry(points.T, color=np.full_like(points.T, 0.35)),
                         LineBasicMaterial(vertexColors=True))
+
+
+def _visual_meshes(robot: Robot) -> tuple[Any, list[tuple[str, Any, np.ndarray]]] | None:
+    """An arm's visual geometry, and each of its objects' path, Meshcat object and scale.
+
+    (The scale is a 4 x 4 matrix that the object's placement is multiplied by.)
+
+    None for an arm with no URDF (the PUMA), or whose visual meshes cannot be loaded, or that
+    has none: it is drawn by its capsules. The meshes are the files' bytes, as Meshcat's
+    ``*MeshGeometry.from_file`` reads them; their colour is the URDF's material (the objects'
+    ``meshColor``), a Phong material.
+    """
+    from meshcat.geometry import (
+        Box,
+        Cylinder,
+        DaeMeshGeometry,
+        ObjMeshGeometry,
+        Sphere,
+        StlMeshGeometry,
+    )
+
+    from cosmos.robot.urdf import UrdfArm, visual_geometry
+
+    if not isinstance(robot.spec, UrdfArm):
+        return None
+    geom = visual_geometry(robot.spec)
+    if geom is None or geom.ngeoms == 0:
+        return None
+    readers = {".dae": DaeMeshGeometry.from_file, ".stl": StlMeshGeometry.from_file,
+               ".obj": ObjMeshGeometry.from_file}
+    along_z = np.eye(4)  # Meshcat's cylinder is along y, Pinocchio's (the URDF's) along z
+    along_z[:3, :3] = [[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]]
+    parts: list[tuple[str, Any, np.ndarray]] = []
+    for obj in geom.geometryObjects:
+        shape, scale = obj.geometry, np.diag([*obj.meshScale, 1.0])
+        kind = type(shape).__name__
+        suffix = Path(obj.meshPath).suffix.lower()
+        if suffix in readers:
+            try:
+                drawn = readers[suffix](obj.meshPath)
+            except (OSError, UnicodeDecodeError):
+                return None
+        elif kind == "Box":
+            drawn, scale = Box(list(2.0 * shape.halfSide)), np.eye(4)
+        elif kind == "Sphere":
+            drawn, scale = Sphere(shape.radius), np.eye(4)
+        elif kind == "Cylinder":
+            drawn, scale = Cylinder(2.0 * shape.halfLength, shape.radius), along_z
+        else:  # (a capsule, a cone...: not drawn)
+            continue
+        red, green, blue, alpha = (float(c) for c in obj.meshColor)
+        color = (int(red * 255) << 16) | (int(green * 255) << 8) | int(blue * 255)
+        parts.append((f"{_ROOT}/arm/{obj.name}", _solid(drawn, color, min(alpha, 1.0)), scale))
+    return geom, parts
+
+
+@functools.cache
+def _mesh_kernel() -> Any:
+    """The compiled placement of the meshes: each object's placement times its scale."""
+    from cosmos._compiled import numba
+
+    @numba.njit(cache=True, nogil=True)
+    def meshes(rotations, positions, scales, first, matrices):
+        """matrices[first + i] = [R_i p_i; 0 1] @ scales[i], from Pinocchio's oMg views."""
+        for i in range(len(rotations)):
+            R, p, S, m = rotations[i], positions[i], scales[i], matrices[first + i]
+            for r in range(3):
+                for c in range(4):
+                    m[r, c] = R[r, 0] * S[0, c] + R[r, 1] * S[1, c] + R[r, 2] * S[2, c] \
+                        + p[r] * S[3, c]
+    return meshes
 
 
 class _Item:
@@ -1104,24 +1181,35 @@ class View:
         return self._server.process.pid if self._server else None
 
     def _setup_arm(self, robot: Robot) -> None:
-        """The arm's solids: a cylinder per capsule, a sphere per joint, the tool's triad."""
+        """The arm's solids: its meshes, or its capsules and joints; the tool's triad."""
         from meshcat.commands import SetObject, SetProperty
         from meshcat.geometry import Cylinder, Sphere, triad
 
-        capsules = robot.spec.capsules
-        frames: list[str] = []
+        meshes = _visual_meshes(robot)
+        capsules = robot.spec.capsules if meshes is None else ()
+        frames: list[str] = [] if meshes is None else ["tool"]
         for capsule in capsules:
             frames += [n for n in (capsule.start, capsule.end) if n not in frames]
         self._frame_names = frames
         self._start = np.array([frames.index(c.start) for c in capsules], dtype=int)
         self._end = np.array([frames.index(c.end) for c in capsules], dtype=int)
-        joints = [n for n in frames if n != "universe"]
+        joints = [n for n in frames if n != "universe"] if meshes is None else []
         self._joints = np.array([frames.index(n) for n in joints], dtype=int)
         joint_radii = [max(c.radius for c in capsules if n in (c.start, c.end)) for n in joints]
         arm = f"{_ROOT}/arm"
         self._paths = [f"{arm}/{c.name}" for c in capsules] + [f"{arm}/joint_{n}" for n in joints]
         self._paths += [f"{arm}/tool_frame", f"{_ROOT}/setpoint", f"{_ROOT}/force/shaft",
                         f"{_ROOT}/force/head", f"{_ROOT}/contact/shaft", f"{_ROOT}/contact/head"]
+        self._geometry = meshes[0] if meshes is not None else None
+        if self._geometry is not None:
+            self._geometry_data = self._pin.GeometryData(self._geometry)
+            oMg = self._geometry_data.oMg  # (views into it, refreshed at every frame)
+            self._mesh_rotations = tuple(g.rotation for g in oMg)
+            self._mesh_positions = tuple(g.translation for g in oMg)
+        self._first_mesh = len(self._paths)
+        objects_of_meshes = meshes[1] if meshes is not None else []
+        self._paths += [path for path, _, _ in objects_of_meshes]
+        self._mesh_scale = np.array([scale for _, _, scale in objects_of_meshes]).reshape(-1, 4, 4)
         n_caps, n_joints = len(capsules), len(joints)
         self._triad = n_caps + n_joints
         self._setpoint, self._shaft, self._head = self._triad + 1, self._triad + 2, self._triad + 3
@@ -1139,10 +1227,12 @@ class View:
             cone = Cylinder(_ARROW_HEAD, radiusTop=0.0, radiusBottom=0.018)  # apex at +y
             objects += [(self._paths[shaft], _solid(Cylinder(1.0, 0.007), color)),
                         (self._paths[head], _solid(cone, color))]
+        objects += [(path, obj) for path, obj, _ in objects_of_meshes]
         static = [_command(SetProperty("visible", False, _at("/Grid")))]
         static += [_command(SetObject(obj, path=_at(path))) for path, obj in objects]
-        static += _placed(f"{arm}/base", _solid(Cylinder(0.03, 0.16), _BASE),
-                          _pose(_basis(np.array([0, 0, 1.0]), 1), (0.0, 0.0, 0.015)))
+        if meshes is None:  # (a URDF's base link has its own mesh)
+            static += _placed(f"{arm}/base", _solid(Cylinder(0.03, 0.16), _BASE),
+                              _pose(_basis(np.array([0, 0, 1.0]), 1), (0.0, 0.0, 0.015)))
         self._static = static
 
     # -- per tick ---------------------------------------------------------------------------
@@ -1211,6 +1301,11 @@ class View:
         self._pin.framesForwardKinematics(model, self._data, q)
         self._kernels[0](self._points, self._start, self._end, self._joints,
                          self._tool_rotation, self._tool_position, target, self._matrices)
+        if self._geometry is not None:
+            self._pin.updateGeometryPlacements(model, self._data, self._geometry,
+                                               self._geometry_data)
+            _mesh_kernel()(self._mesh_rotations, self._mesh_positions, self._mesh_scale,
+                           self._first_mesh, self._matrices)
 
     def _attach(self, model: Any) -> None:
         """Kinematics of ``model``: its data, and views of the frames the parts are put on."""

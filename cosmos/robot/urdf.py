@@ -548,3 +548,18 @@ def _link_name(model: pin.Model, joint: int) -> str:
         if frame.parentJoint == joint and frame.type == pin.FrameType.BODY:
             return str(frame.name)
     return f"link_{model.names[joint]}"
+
+
+def visual_geometry(arm: UrdfArm) -> pin.GeometryModel | None:
+    """The visual geometry of a loaded arm, reduced as its model is.
+
+    Its joints' indices are the model's; None if its meshes cannot be loaded. Read once per
+    file and set of locked joints.
+    """
+    return _visual(arm.path, arm.locked)
+
+
+@functools.cache
+def _visual(path: str, locked: tuple[str, ...]) -> pin.GeometryModel | None:
+    full = pin.buildModelFromUrdf(path)
+    return geometry(full, path, pin.GeometryType.VISUAL, [full.getJointId(n) for n in locked])
