@@ -14,12 +14,16 @@ Prints, for the PUMA 560 at a non-singular configuration:
       tool is held into (a set-point under it), with PRESS 15 N on it (force control), and
       with one surface 5 cm away (not touching), against the same loop without a surface, in
       nine interleaved rounds; and the servo tick alone (the controller's command) of the loop
-      with PRESS against that of the loop without a surface.
+      with PRESS against that of the loop without a surface;
+  (f) for the Franka Panda (7 joints, cosmos.robot.load("panda")): its servo tick (a full pose,
+      m = 6, the null space holding POSTURE; and a position, m = 3) and its closed-loop tick
+      (ServoLoop.tick with the simulator's step) as multiples of its own computeAllTerms,
+      measured in the same run, interleaved (the issue's target: the servo tick <= 4 x).
 
 Medians over repeated batches; the ratio is the figure to compare across machines, since both
 sides are measured in the same run on the same (shared, noisy) machine.
 
-    python bench/servo.py [--quick]
+    python bench/servo.py [--quick] [--panda]     (--panda: section (f) alone)
 """
 
 from __future__ import annotations
@@ -115,8 +119,11 @@ def loop_command(loop: ServoLoop) -> Callable[[], object]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer repeats (a smoke run)")
+    parser.add_argument("--panda", action="store_true", help="the Panda's section (f) alone")
     args = parser.parse_args(argv)
     batch, repeats, seconds = (500, 5, 2.0) if args.quick else (2000, 15, 10.0)
+    if args.panda:
+        return panda_tick(batch, repeats)
 
     robot = puma560()
     controller = OperationalSpaceController(robot)
@@ -232,6 +239,56 @@ def main(argv: list[str] | None = None) -> int:
     print(f"      40 x real time is a 25 us closed-loop tick: {25.0 / cat:4.1f} x computeAllTerms "
           f"at this run's {cat:.2f} us; at the issue's reference speed (6 x computeAllTerms "
           f"'about 15 us', so 2.5 us) it is 10.0 x")
+    return panda_tick(batch, repeats)
+
+
+def panda_tick(batch: int, repeats: int) -> int:
+    """(f) The Panda's servo and closed-loop ticks as multiples of its own computeAllTerms."""
+    from cosmos.robot import load
+
+    robot = load("panda")
+    controller = OperationalSpaceController(robot)
+    home = robot.posture("home")
+    arm = Simulator(robot, q0=home)
+    loop = ServoLoop(controller, arm)
+    pose = arm.tool_pose()
+    loop.setpoint.hold(pose.translation + [0.01, 0.0, 0.0], ori.quat_from_matrix(pose.rotation))
+    controller.set_posture(home)
+    q = home + 0.05
+    dq = np.full(robot.nv, 0.1)
+    model, data = controller.eedp.model, controller.eedp.data
+    setpoint = loop.setpoint
+
+    def tick() -> None:
+        controller.command(q, dq, setpoint, TaskMode.POSE)
+
+    def position_tick() -> None:
+        controller.command(q, dq, setpoint, TaskMode.POSITION)
+
+    def all_terms() -> None:
+        pin.computeAllTerms(model, data, q, dq)
+
+    for fn in (tick, position_tick, loop.tick):
+        fn()
+    times: dict[str, list[float]] = {"all": [], "pose": [], "position": [], "loop": []}
+    ratios: dict[str, list[float]] = {"pose": [], "position": [], "loop": []}
+    rounds = 5
+    for _ in range(rounds):  # interleaved, the ratio taken in each round
+        for name, fn in (("all", all_terms), ("pose", tick), ("position", position_tick),
+                         ("loop", loop.tick)):
+            times[name].append(median_us(fn, repeats=repeats, batch=batch))
+        for name in ratios:
+            ratios[name].append(times[name][-1] / times["all"][-1])
+    cat = statistics.median(times["all"])
+    print(f"  (f) Franka Panda (n = 7), median of {rounds} interleaved rounds' ratios:")
+    print(f"      pinocchio.computeAllTerms (n = 7)            {cat:8.2f} us")
+    for name, words in (("pose", "servo tick, full pose (m = 6, null space)"),
+                        ("position", "servo tick, position (m = 3, null space)"),
+                        ("loop", "closed-loop tick (ServoLoop.tick, simulator)")):
+        each = ratios[name]
+        print(f"      {words:44s} {statistics.median(times[name]):8.2f} us   ratio "
+              f"{statistics.median(each):5.2f} x ({min(each):.2f}-{max(each):.2f})")
+    print("      (the issue's target: the servo tick <= 4 x computeAllTerms)")
     return 0
 
 
