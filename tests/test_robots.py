@@ -491,3 +491,26 @@ def test_the_panda_s_links_are_watched_against_a_surface():
     arm.add_surface("table", "plane", (0.0, 0.0, lowest[link] + 0.01), normal=(0, 0, 1))
     assert arm.collision is not None and arm.collision.link == link
     assert arm.collision.depth == pytest.approx(0.01, abs=1e-6)
+
+
+def test_collision_primitives_bound_the_capsule_and_missing_meshes_fall_back_to_inertia(
+        tmp_path):
+    """A link whose collision is a cylinder 5 cm round from its joint to the next gets a
+    capsule 5 cm round, a link without geometry its inertia's; a file whose meshes are not
+    there gets its inertias' capsules, and no error."""
+    cylinder = ('<collision><origin xyz="0 0 0.1"/><geometry><cylinder radius="0.05" '
+                'length="0.2"/></geometry></collision>')
+    missing = ('<collision><geometry><mesh filename="package://nowhere/x.stl"/></geometry>'
+               '</collision><visual><geometry><mesh filename="missing.dae"/></geometry></visual>')
+    for geometry, sources in ((cylinder, ("collision", "inertia")),
+                              (cylinder + missing, ("inertia", "inertia"))):
+        path = urdf(tmp_path)
+        path.write_text(path.read_text().replace('<link name="link1">',
+                                                 '<link name="link1">' + geometry))
+        robot = load(path)
+        assert robot.spec.sources == sources
+        first, second = robot.spec.capsules
+        inertia = math.sqrt(2 * 0.01 / 1.0)
+        assert first.radius == pytest.approx(0.05 if sources[0] == "collision" else inertia,
+                                             abs=1e-4)
+        assert second.radius == pytest.approx(inertia, abs=1e-4)

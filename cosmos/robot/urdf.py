@@ -515,8 +515,8 @@ def _capsules(full: pin.Model, model: pin.Model, path: str | os.PathLike[str],
                             if o.parentJoint == joint)
                 break
         else:
-            if joint == 0:  # a base with neither geometry nor mass: nothing to keep away
-                continue
+            if joint == 0:  # a base link with no geometry: none (it does not move, and
+                continue    # obstacles may touch it anyway)
             source = "inertia"
             start, end, radius = _inertia_capsule(model.inertias[joint], oMi, a, b, axis)
         names = []
