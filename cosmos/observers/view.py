@@ -1053,6 +1053,21 @@ class _Server:
         self._unsent = self._write(struct.pack(">I", len(batch)) + batch)
         return True
 
+    def flush(self, timeout: float) -> bool:
+        """Wait until the pipe has taken every queued byte, at most ``timeout`` [s].
+
+        (A scene of meshes is megabytes: it goes before the run starts, not a pipe's worth
+        per frame.) True if it has.
+        """
+        deadline = time.monotonic() + timeout
+        while self._unsent and self.process.poll() is None:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                break
+            select.select([], [self._inlet], [], min(left, 0.05))
+            self._unsent = self._write(self._unsent)
+        return not self._unsent
+
     def close(self) -> None:
         """Let the server pass on what it has, then stop it (killed after 3 s); idempotent."""
         if self._closed:
@@ -1174,6 +1189,7 @@ class View:
             self._place_arm(robot.model, home, np.zeros(3))
             self._live = _Live(self, self._server)
             self._live.update(0.0)  # the scene at once: a page opened before the run shows it
+            self._server.flush(START_TIMEOUT)
 
     @property
     def server_pid(self) -> int | None:
