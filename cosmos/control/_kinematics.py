@@ -67,3 +67,39 @@ def point_acceleration(joint_jacobians, joint_jacobians_dot, dq, point, support,
     out[1] = ay + bz * px - bx * pz + wz * vx - wx * vz
     out[2] = az + bx * py - by * px + wx * vy - wy * vx
     out[3], out[4], out[5] = bx, by, bz
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def point_acceleration_of_rates(joint_jacobians, dq, point, support, out):
+    r"""The point's :math:`\dot J \dot q` (6,) into ``out``, from the joint Jacobians alone.
+
+    Column k of the world-frame joint Jacobians is joint k's twist :math:`S_k` at the world
+    origin; it moves with joint k's link, at :math:`V_k = \sum_{j \le k} S_j \dot q_j`, so
+    :math:`\dot S_k = V_k \times S_k` (the motion cross product,
+    :math:`(v, \omega) \times (v', \omega') = (\omega \times v' + v \times \omega',\
+    \omega \times \omega')`; what Pinocchio's ``computeJointJacobiansTimeVariation`` puts in
+    ``data.dJ``). Then :math:`\dot J \dot q` at the origin is
+    :math:`\sum_k \dot q_k\, V_k \times S_k`, and the point's as :func:`point_acceleration`
+    makes it. With ``computeJointJacobians`` alone (cheaper than its time variation), for
+    the ticks that need no ``data.dJ``.
+    """
+    vx = vy = vz = wx = wy = wz = 0.0  # V_k at the origin
+    ax = ay = az = bx = by = bz = 0.0  # sum_k dq_k V_k x S_k
+    for k in range(support + 1):
+        r = dq[k]
+        sx, sy, sz = joint_jacobians[0, k], joint_jacobians[1, k], joint_jacobians[2, k]
+        tx, ty, tz = joint_jacobians[3, k], joint_jacobians[4, k], joint_jacobians[5, k]
+        vx, vy, vz = vx + sx * r, vy + sy * r, vz + sz * r
+        wx, wy, wz = wx + tx * r, wy + ty * r, wz + tz * r
+        ax += r * (wy * sz - wz * sy + vy * tz - vz * ty)
+        ay += r * (wz * sx - wx * sz + vz * tx - vx * tz)
+        az += r * (wx * sy - wy * sx + vx * ty - vy * tx)
+        bx += r * (wy * tz - wz * ty)
+        by += r * (wz * tx - wx * tz)
+        bz += r * (wx * ty - wy * tx)
+    px, py, pz = point[0], point[1], point[2]
+    vx, vy, vz = vx + wy * pz - wz * py, vy + wz * px - wx * pz, vz + wx * py - wy * px  # v_p
+    out[0] = ax + by * pz - bz * py + wy * vz - wz * vy
+    out[1] = ay + bz * px - bx * pz + wz * vx - wx * vz
+    out[2] = az + bx * py - by * px + wx * vy - wy * vx
+    out[3], out[4], out[5] = bx, by, bz

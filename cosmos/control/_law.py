@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import numba.extending
 import numpy as np
 
 from cosmos._compiled import numba
@@ -39,6 +40,9 @@ CAPPED = 1  # near a singularity: some effective inertia was capped
 LIMITED = 2  # the command was brought within the joints' rate or torque limits
 STRAYED = 4  # complying, and the tool off the constraint where the arm cannot hold it
 SLOWED = 8  # complying: the free directions gave way to the joints' limits, the others kept
+#: The approximated tick's status (:mod:`cosmos.control.approximation`) where it did nothing:
+#: the configuration is outside the approximation's domain.
+OUTSIDE = 16
 NOT_POSITIVE = -1  # A is not positive definite (the model or the state is broken)
 
 
@@ -738,7 +742,35 @@ _STATE = 33  # the length of the law's state row, the sheet's longest vector
 @numba.njit(cache=True, nogil=True)
 def _shape(n):
     """The shape (rows, width) of a :class:`Workspace`'s sheet for ``n`` joints."""
-    return 84 + 3 * n, max(_STATE, 12, geometry.CONSTRAINT_ROW, _force.ROW, 4 * n)
+    return (84 + 3 * n + _APPROXIMATED + max(n, 6),
+            max(_STATE, 12, geometry.CONSTRAINT_ROW, _force.ROW, 4 * n, _FRAMES))
+
+
+#: The rows after the exact tick's that the approximated tick uses (:func:`approximated_views`),
+#: less its last block's max(n, 6).
+_APPROXIMATED = 32
+#: The length of the approximated tick's row of frames.
+_FRAMES = 22
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def approximated_views(sheet, n):
+    """The approximated tick's part of a :class:`Workspace`'s sheet (after the exact tick's).
+
+    frames (22,): the tool point's placement in its joint's frame (translation [m], then the
+    rotation's rows), the wrist centre in that joint's frame [m], the shoulder in the base
+    frame [m], the tool offset in the flange frame [m] and the index of the tool's joint
+    (from 0); values (153,): the flange's EEDPs at (0, q*) as evaluated, one contiguous
+    vector over five rows of the sheet (its width is at least 33); p* (6,) and mu* (6,); and
+    scratch: four (6, 6) and one (max(n, 6), 6) (ahead of the law, which has its own).
+    """
+    at = 84 + 3 * n
+    width = sheet.shape[1]
+    values = sheet.reshape(-1)[(at + 1) * width:(at + 1) * width + 153]
+    return (sheet[at, 0:_FRAMES], values, sheet[at + 6, 0:6], sheet[at + 7, 0:6],
+            sheet[at + 8:at + 14, 0:6], sheet[at + 14:at + 20, 0:6],
+            sheet[at + 20:at + 26, 0:6], sheet[at + 26:at + 32, 0:6],
+            sheet[at + 32:at + 32 + max(n, 6), 0:6])
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -786,6 +818,63 @@ def _sensor_view(sheet, n):
     return sheet[at:at + 7, 0:6]
 
 
+# -- arrays by address ------------------------------------------------------------------------
+# The approximated tick reads eight of Pinocchio's arrays, the buffer and its source: as
+# arguments they would cost 0.1 us each (numba wraps every array it is handed), more than the
+# approximation saves. They live as long as the controller (Pinocchio's data is its own, never
+# reallocated), so the kernel is handed their addresses once, in one array, and views them.
+
+@numba.extending.intrinsic
+def _pointer(typingctx, address, kind):
+    """A pointer to ``kind``'s numbers (a float64 or float32 array: only its type is read)."""
+    target = numba.types.CPointer(kind.dtype)
+
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], context.get_value_type(target))
+
+    return target(address, kind), codegen
+
+
+def address(array: np.ndarray, order: str) -> int:
+    """The address of ``array``'s numbers, checked contiguous in ``order`` ('C' or 'F').
+
+    Raises:
+        ValueError: it is not (a view the kernels cannot read by address).
+    """
+    contiguous = array.flags.c_contiguous if order == "C" else array.flags.f_contiguous
+    if not contiguous or array.dtype not in (np.float64, np.float32):
+        raise ValueError(f"an array of shape {array.shape} is not {order}-contiguous numbers")
+    return int(array.ctypes.data)
+
+
+#: What the approximated tick's array of addresses holds, in order (:func:`addressed`).
+ADDRESSES = ("J", "t_joint", "R_joint", "position", "R", "A", "b_minus_g", "g_hold",
+             "buffer", "rows", "width", "source", "length")
+_F64 = np.zeros(1)
+_F32 = np.zeros(1, dtype=np.float32)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def addressed(addresses, n):
+    """The arrays at ``addresses`` (:data:`ADDRESSES`), as views: ``n`` joints.
+
+    Pinocchio's joint Jacobians (6, n), the tool joint's placement (3,) and (3, 3), the tool
+    frame's (3,) and (3, 3), data.M (n, n), data.nle (n,) and data.g (n,) (Eigen's, in
+    Fortran order), the buffer (rows, width) and the source's runtime array (float32).
+    """
+    f, f32 = _F64, _F32
+    return (numba.farray(_pointer(addresses[0], f), (6, n)),
+            numba.carray(_pointer(addresses[1], f), (3,)),
+            numba.farray(_pointer(addresses[2], f), (3, 3)),
+            numba.carray(_pointer(addresses[3], f), (3,)),
+            numba.farray(_pointer(addresses[4], f), (3, 3)),
+            numba.farray(_pointer(addresses[5], f), (n, n)),
+            numba.carray(_pointer(addresses[6], f), (n,)),
+            numba.carray(_pointer(addresses[7], f), (n,)),
+            numba.carray(_pointer(addresses[8], f), (addresses[9], addresses[10])),
+            numba.carray(_pointer(addresses[11], f32), (addresses[12],)))
+
+
 class Workspace:
     r"""The arrays a tick reads and writes, allocated once, as views of one buffer.
 
@@ -814,6 +903,7 @@ class Workspace:
         drives: the joints' rate limits [rad/s] and torque limits [N m] (2, n).
         work: the EEDPs' scratch (:func:`end_effector_dynamics`); the free directions' is
             after it (:func:`_free_views`).
+        frames: the placements the approximated tick reads (:func:`approximated_views`).
     """
 
     def __init__(self, n: int) -> None:
@@ -822,6 +912,7 @@ class Workspace:
          self.posture_kp, self.gains, self.scale, self.params, self.constraint, self.limits,
          self.J, self.h, self.drives, _, self.work, self.joint_work, _, _,
          _, self.press) = _views(self.buffer, n)
+        self.frames = approximated_views(self.buffer, n)[0]
         self.scale[:] = 1.0
         self.drives[:] = np.inf
         self.params[PERIOD] = 1e-3
@@ -853,10 +944,23 @@ def _packed(joint_jacobians, joint_jacobians_dot, support, A, b_minus_g, g_hold,
     than ``params[HOLD_TIME]`` (``params[OFF_FOR]`` counts that time), or by more than
     :data:`_FAR` times it at once; or NOT_POSITIVE.
     """
-    (Lam, Jbar, mu, p, state, tau, posture, posture_kp, gains, scale, params, constraint,
-     limits, J, h, drives, law_work, work, u0, g0, qdd, part, press) = _views(buffer, n)
+    (_, _, _, _, _, _, _, _, _, _, _, _, _, J, h, _, _, _, _, _, _, _, _) = _views(buffer, n)
     point_jacobian(joint_jacobians, position, support, J)
     point_acceleration(joint_jacobians, joint_jacobians_dot, dq, position, support, h)
+    return law_tick(A, b_minus_g, g_hold, position, R, q, dq, sp, m, given, buffer, n)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def law_tick(A, b_minus_g, g_hold, position, R, q, dq, sp, m, given, buffer, n):
+    """The tick of :func:`_packed` after the tool's J and h (in the buffer): EEDPs, law, limits.
+
+    The exact EEDPs from ``A``, ``b_minus_g``, ``g_hold`` (unless ``given``), the law, the joint
+    limits' potential, the rate and torque limits and the compliance's watch, as
+    :func:`_packed` says. The approximated tick (:mod:`cosmos.control.approximation`) ends with
+    it too, on the joint-space model its EEDPs imply.
+    """
+    (Lam, Jbar, mu, p, state, tau, posture, posture_kp, gains, scale, params, constraint,
+     limits, J, h, drives, law_work, work, u0, g0, qdd, part, press) = _views(buffer, n)
     status = REGULAR
     if not given:
         status = end_effector_dynamics(A, b_minus_g, g_hold, J, h, m, scale,

@@ -61,7 +61,9 @@ import numpy.typing as npt
 import pinocchio as pin
 
 from cosmos._compiled import numba
-from cosmos.control._linalg import cholesky, eigh
+from cosmos.control import _law
+from cosmos.control._kinematics import point_acceleration_of_rates, point_jacobian
+from cosmos.control._linalg import cholesky, eigh_into
 from cosmos.control.eedp import ExactEEDP
 from cosmos.errors import ArgumentError, CosmosError
 from cosmos.robot import Robot
@@ -72,6 +74,7 @@ PAIRS = [(a, b) for a in range(6) for b in range(a, 6)]
 UPPER = PAIRS
 N_LAMBDA, N_P, N_MU = len(UPPER), 6, 6 * len(PAIRS)
 N_EEDP = N_LAMBDA + N_P + N_MU  # 153
+N_PAIRS = len(PAIRS)  # 21 (a number the kernels can take as a constant; the list they cannot)
 GROUPS = {"Lambda": slice(0, N_LAMBDA), "p": slice(N_LAMBDA, N_LAMBDA + N_P),
           "mu": slice(N_LAMBDA + N_P, N_EEDP)}
 
@@ -258,6 +261,27 @@ class Approximation:
         """The approximated EEDPs (153,) at ``q`` with wrist coordinates ``r0z0`` (2,)."""
         raise NotImplementedError
 
+    def runtime(self) -> np.ndarray:
+        """The one array the approximated tick reads (:func:`approximated_pose`), made once.
+
+        Its numbers (the kind, :data:`POLY` or :data:`TABLE`, the sizes, the domain, the
+        nodes or the axes: float64, in its first float32 slots; the layout at :data:`POLY`),
+        then the values as stored (float32).
+        """
+        made = self.__dict__.get("_runtime_array")
+        if made is None:
+            made = self._runtime_array = self._runtime_arrays()
+        return made  # type: ignore[no-any-return]
+
+    def _runtime_arrays(self) -> np.ndarray:  # pragma: no cover
+        raise NotImplementedError
+
+
+def _runtime(numbers: np.ndarray, *values: np.ndarray) -> np.ndarray:
+    """``[len, *numbers]`` (float64) as float32 slots, then ``values`` (float32): one array."""
+    head = np.concatenate([[numbers.size + 1.0], numbers]).astype(np.float64)
+    return np.concatenate([head.view(np.float32), *(v.astype(np.float32) for v in values)])
+
     @property
     def stored(self) -> int:
         """How many numbers it stores."""
@@ -328,6 +352,11 @@ class TableEEDP(Approximation):
 
     def _arrays(self) -> dict[str, np.ndarray]:
         return {"table": self.table, **{f"axis{i}": a for i, a in enumerate(self.axes)}}
+
+    def _runtime_arrays(self) -> np.ndarray:
+        head = [TABLE, 0.0, *(a.size for a in self.axes), *self._bounds.reshape(-1), 0, 0, 0, 0]
+        return _runtime(np.concatenate([np.array(head, dtype=float), *self.axes]),
+                        self.table.reshape(-1))
 
 
 class PolynomialEEDP(Approximation):
@@ -447,6 +476,14 @@ class PolynomialEEDP(Approximation):
                 q, r0z0, self.q4, self.q5, self.gravity, self.scale, self._gravity_exponents,
                 self.blend)
         return out
+
+    def _runtime_arrays(self) -> np.ndarray:
+        head = [POLY, float(self.blend), self.q4.size, self.q5.size, self.order,
+                self.gravity_order, *self._bounds.reshape(-1), *self.scale]
+        gravity = (self.gravity if self.gravity is not None
+                   else self.coefficients[:, :, :, GROUPS["p"]])
+        return _runtime(np.concatenate([np.array(head, dtype=float), self.q4, self.q5]),
+                        self.coefficients.reshape(-1), gravity.reshape(-1))
 
     def _arrays(self) -> dict[str, np.ndarray]:
         arrays = {"order": np.array(self.order), "q4": self.q4, "q5": self.q5,
@@ -777,67 +814,394 @@ MIN_INERTIA = 1.0
 
 @numba.njit(cache=True, nogil=True)
 def assemble(values, q, dq, Lam, mu, p):
-    """Lambda, mu, p in the base frame from the EEDPs at (0, q*): the rotation by q1.
+    """Lambda, mu, p in the base frame from the EEDPs (153,) at (0, q*): the rotation by q1.
 
     The approximated Lambda is kept positive definite: its eigenvalues, in the scaled
-    coordinates (:data:`SCALE`), are kept at :data:`MIN_INERTIA` at least.
+    coordinates (:data:`SCALE`), are kept at :data:`MIN_INERTIA` at least
+    (:func:`_assemble_into`, which the approximated tick runs on its own buffer).
     """
-    c, s = math.cos(q[0]), math.sin(q[0])
-    R = np.zeros((6, 6))
-    for b in range(2):
-        o = 3 * b
-        R[o, o], R[o, o + 1], R[o + 1, o], R[o + 1, o + 1], R[o + 2, o + 2] = c, -s, s, c, 1.0
-    L0 = np.empty((6, 6))
+    _assemble_into(values, values[N_LAMBDA:N_LAMBDA + N_P], q, dq, Lam, mu, p, np.empty(6),
+                   np.empty((6, 6)), np.empty((6, 6)), np.empty((6, 6)), np.empty((6, 6)))
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _assemble_into(values, p0, q, dq, Lam, mu, p, mu0, L0, shifted, a, V):
+    r"""Lambda, mu, p (base frame) from the EEDPs ``values`` (153,) and p* ``p0`` (6,).
+
+    :math:`\mu^* = \sum_{a \le b} C_{ab} \dot q_a \dot q_b`; :math:`\Lambda^*` floored to
+    :data:`MIN_INERTIA` in scaled coordinates (a Cholesky factorisation of it less the floor
+    proves it above, cheaply; else its eigenvalues are floored); then the rotation by q1,
+    :math:`R = \operatorname{diag}(R_z(q_1), R_z(q_1))`: :math:`\Lambda = R \Lambda^* R^T`,
+    :math:`\mu = R \mu^*`, :math:`p = R p^*`. ``mu0``, ``L0``, ``shifted``, ``a``, ``V``:
+    scratch (6,), (6, 6) x 4.
+    """
     n = 0
     for i in range(6):
+        mu0[i] = 0.0
         for j in range(i, 6):
             L0[i, j] = values[n]
             L0[j, i] = values[n]
             n += 1
-    p0 = values[N_LAMBDA:N_LAMBDA + N_P]
-    mu0 = np.zeros(6)
     n = N_LAMBDA + N_P
-    for a in range(6):
-        for b in range(a, 6):
-            w = dq[a] * dq[b]
+    for a_ in range(6):
+        for b in range(a_, 6):
+            w = dq[a_] * dq[b]
             for r in range(6):
                 mu0[r] += values[n + r] * w
             n += 6
-    # Positive definite: eigenvalues of S^-1 L0 S^-1 floored, in place. A Cholesky
-    # factorisation of it less MIN_INERTIA I proves them above the floor, cheaply.
-    shifted = np.empty((6, 6))
     for i in range(6):
         for j in range(6):
             L0[i, j] /= SCALE[i] * SCALE[j]
             shifted[i, j] = L0[i, j] - (MIN_INERTIA if i == j else 0.0)
-    if not cholesky(shifted, 6, np.empty((6, 6))):
-        sigma, V = eigh(L0, 6)
+    if not cholesky(shifted, 6, a):
+        eigh_into(L0, 6, a, V)
         for i in range(6):
             for j in range(6):
                 acc = 0.0
                 for k in range(6):
-                    acc += V[i, k] * max(sigma[k], MIN_INERTIA) * V[j, k]
-                L0[i, j] = acc
+                    acc += V[i, k] * max(a[k, k], MIN_INERTIA) * V[j, k]
+                shifted[i, j] = acc
+        for i in range(6):
+            for j in range(6):
+                L0[i, j] = shifted[i, j]
     for i in range(6):
         for j in range(6):
             L0[i, j] *= SCALE[i] * SCALE[j]
-    RL = np.empty((6, 6))  # R L0, then Lambda = R L0 R^T
+    c, s = math.cos(q[0]), math.sin(q[0])
+    for o in (0, 3):  # R = diag(Rz, Rz): the rows, then the columns, in triples (x, y, z)
+        for j in range(6):  # R L0 into shifted
+            shifted[o, j] = c * L0[o, j] - s * L0[o + 1, j]
+            shifted[o + 1, j] = s * L0[o, j] + c * L0[o + 1, j]
+            shifted[o + 2, j] = L0[o + 2, j]
+        mu[o], mu[o + 1], mu[o + 2] = (c * mu0[o] - s * mu0[o + 1], s * mu0[o] + c * mu0[o + 1],
+                                       mu0[o + 2])
+        p[o], p[o + 1], p[o + 2] = c * p0[o] - s * p0[o + 1], s * p0[o] + c * p0[o + 1], p0[o + 2]
+    for o in (0, 3):
+        for i in range(6):  # (R L0) R^T
+            Lam[i, o] = c * shifted[i, o] - s * shifted[i, o + 1]
+            Lam[i, o + 1] = s * shifted[i, o] + c * shifted[i, o + 1]
+            Lam[i, o + 2] = shifted[i, o + 2]
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _wrench_to_tool(rho, v, o):
+    r"""Six numbers at ``v[o:o+6]`` as a wrench moved from the flange to the tool point.
+
+    :math:`T^{-T} (f, n) = (f,\ n - \rho \times f)`, in place.
+    """
+    fx, fy, fz = v[o], v[o + 1], v[o + 2]
+    v[o + 3] -= rho[1] * fz - rho[2] * fy
+    v[o + 4] -= rho[2] * fx - rho[0] * fz
+    v[o + 5] -= rho[0] * fy - rho[1] * fx
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def tool_point(Lam, mu, p, rho, omega, X):
+    r"""The flange's EEDPs (in place) made the tool point's, ``rho`` [m] from the flange.
+
+    The tool point is carried by the flange, :math:`x_t = x_f + \rho` with
+    :math:`\rho = R\,r` (``r`` the tool offset in the flange frame, ``R`` its rotation), so
+    its twist is :math:`\dot x_t = T \dot x_f`,
+    :math:`T = \begin{pmatrix} I & -[\rho]_\times \\ 0 & I \end{pmatrix}`, and
+    :math:`J_t = T J_f`. Then, from eqs. (20), (46), (25), (26) (any A, any J):
+
+    .. math::
+        \Lambda_t = (T \Lambda_f^{-1} T^T)^{-1} = T^{-T} \Lambda_f T^{-1}, \qquad
+        \bar J_t = \bar J_f T^{-1}, \qquad p_t = \bar J_t^T g = T^{-T} p_f, \\
+        h_t = \dot J_t \dot q = T h_f + \dot T \dot x_f, \qquad
+        \mu_t = \bar J_t^T b - \Lambda_t h_t = T^{-T} (\mu_f - \Lambda_f\, c), \quad
+        c = T^{-1} \dot T \dot x_f = (\omega \times (\omega \times \rho),\ 0)
+
+    with :math:`T^{-T} (f, n) = (f, n - \rho \times f)` (a wrench moved to the tool point)
+    and :math:`\omega` the flange's angular velocity [rad/s]: :math:`c` is the tool point's
+    centripetal acceleration about the flange.
+
+    Args:
+        Lam: the flange's Lambda (6, 6), base frame; overwritten with the tool point's.
+        mu: the flange's mu (6,); overwritten.
+        p: the flange's p (6,); overwritten.
+        rho: the tool point from the flange, base frame (3,) [m].
+        omega: the angular velocity (3,) [rad/s].
+        X: scratch (6, 6).
+    """
+    wx, wy, wz = omega[0], omega[1], omega[2]
+    ux = wy * rho[2] - wz * rho[1]  # omega x rho
+    uy = wz * rho[0] - wx * rho[2]
+    uz = wx * rho[1] - wy * rho[0]
+    cx, cy, cz = wy * uz - wz * uy, wz * ux - wx * uz, wx * uy - wy * ux  # omega x (omega x rho)
     for i in range(6):
-        for j in range(6):
-            acc = 0.0
-            for k in range(6):
-                acc += R[i, k] * L0[k, j]
-            RL[i, j] = acc
-    for i in range(6):
-        for j in range(6):
-            acc = 0.0
-            for k in range(6):
-                acc += RL[i, k] * R[j, k]
-            Lam[i, j] = acc
-        acc_p = 0.0
-        acc_mu = 0.0
+        mu[i] -= Lam[i, 0] * cx + Lam[i, 1] * cy + Lam[i, 2] * cz
+    _wrench_to_tool(rho, mu, 0)
+    _wrench_to_tool(rho, p, 0)
+    for j in range(6):  # row j of X: column j of T^-T Lambda, so X = Lambda T^-1
+        for i in range(6):
+            X[j, i] = Lam[i, j]
+        _wrench_to_tool(rho, X[j], 0)
+    for i in range(6):  # Lambda_t = T^-T (Lambda T^-1), column by column
         for k in range(6):
-            acc_p += R[i, k] * p0[k]
-            acc_mu += R[i, k] * mu0[k]
-        p[i] = acc_p
-        mu[i] = acc_mu
+            Lam[k, i] = X[k, i]
+        _column_to_tool(rho, Lam, i)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _column_to_tool(rho, M, j):
+    """Column ``j`` of ``M`` (6, 6) as a wrench moved to the tool point (as _wrench_to_tool)."""
+    fx, fy, fz = M[0, j], M[1, j], M[2, j]
+    M[3, j] -= rho[1] * fz - rho[2] * fy
+    M[4, j] -= rho[2] * fx - rho[0] * fz
+    M[5, j] -= rho[0] * fy - rho[1] * fx
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def implied_joint_model(Lam, mu, p, J, h, A, b_minus_g, g_hold, X, n):
+    r"""The joint-space model the EEDPs imply, for a square non-singular J (eqs. 20, 25, 26).
+
+    With :math:`\bar J = J^{-1}`, eqs. (20), (25) and (26) invert to
+
+    .. math:: A = J^T \Lambda J, \qquad b - g = J^T (\mu + \Lambda h - p), \qquad
+              -g = -J^T p
+
+    (exactly the arm's where the EEDPs are exact and uncapped). The approximated tick keeps
+    the law's joint-space parts (the joint limits' potential, the rate and torque limits, a
+    position task's null space) on this model, so that they need no computeAllTerms.
+
+    Args:
+        Lam: the tool point's Lambda (6, 6).
+        mu: its mu (6,).
+        p: its p (6,).
+        J: its basic Jacobian (6, n).
+        h: its :math:`\dot J \dot q` (6,).
+        A: output (n, n) (Pinocchio's data.M, which the controller's other parts read).
+        b_minus_g: output (n,) (data.nle).
+        g_hold: output (n,), :math:`-g` (data.g).
+        X: scratch (6, n).
+        n: the number of joints.
+    """
+    for i in range(6):
+        for k in range(n):
+            s = 0.0
+            for j in range(6):
+                s += Lam[i, j] * J[j, k]
+            X[i, k] = s
+    for i in range(n):
+        for k in range(i, n):
+            s = 0.0
+            for j in range(6):
+                s += J[j, i] * X[j, k]
+            A[i, k] = s
+            A[k, i] = s
+    for k in range(n):
+        sb = 0.0
+        sg = 0.0
+        for j in range(6):
+            sb += J[j, k] * (mu[j] - p[j])
+            sb += X[j, k] * h[j]  # (Lambda J)^T h = J^T Lambda h
+            sg -= J[j, k] * p[j]
+        b_minus_g[k] = sb
+        g_hold[k] = sg
+
+
+# -- the approximated tick: one compiled call after Pinocchio's kinematics ----------------------
+
+#: The kinds of a source's runtime array (:meth:`Approximation.runtime`). Its first
+#: 2 x ``numbers`` float32 slots hold float64 numbers: ``[numbers, kind, blend, n4 | s0,
+#: n5 | s1, order | s2, gravity order | s3, bounds (8: lo, hi of q2, q3, q4, |q5|), scale (4),
+#: then the nodes of q4 and q5, or the axes]``; then the values as stored (float32): the
+#: coefficients and the gravity block, or the table.
+POLY, TABLE = 1.0, 2.0
+_HEAD = 19
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _inside(small, q):
+    """Whether ``q`` is in the domain of a source's runtime numbers (as :meth:`inside`)."""
+    return (small[7] <= q[1] <= small[8] and small[9] <= q[2] <= small[10]
+            and small[11] <= q[3] <= small[12] and small[13] <= abs(q[4]) <= small[14])
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _around(q4, q5, q, blend):
+    """``(i, j, u, v)``: the nodes (i, j) to (i + 1, j + 1) around (q4, q5) and the fractions.
+
+    As :func:`_polynomial`: blended, the four nodes around weighted bilinearly (q5's two bands
+    kept apart); else the nearest node, at ``u = v = 0``.
+    """
+    if not blend:
+        return _nearest(q4, q[3]), _nearest(q5, q[4]), 0.0, 0.0
+    i, u = _bracket(q4, q[3])
+    j, v = _bracket(q5, q[4])
+    if q5[j] < 0.0 < q5[j + 1]:
+        j, v = (j, 1.0) if q[4] < 0.0 else (j + 1, 0.0)
+        if j + 1 >= q5.size:
+            j, v = j - 1, 1.0
+    return i, j, u, v
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _poly_into(q, r0, z0, small, big, values, p0):
+    """The polynomials of a source's runtime array at (r0, z0), into ``values`` and ``p0``.
+
+    The sums of :func:`_polynomial` (the monomials r^i z^j in the order of
+    :func:`monomials`), over the 153 EEDPs of the main block (one contiguous sum each, which
+    the compiler vectorises), and p* from the gravity block into ``p0``.
+    """
+    blend = small[2] != 0.0
+    n4, n5, order, g_order = int(small[3]), int(small[4]), int(small[5]), int(small[6])
+    q4 = small[_HEAD:_HEAD + n4]
+    q5 = small[_HEAD + n4:_HEAD + n4 + n5]
+    r = 2.0 * (r0 - small[15]) / (small[16] - small[15]) - 1.0
+    z = 2.0 * (z0 - small[17]) / (small[18] - small[17]) - 1.0
+    terms = (order + 1) * (order + 2) // 2
+    g_terms = (g_order + 1) * (g_order + 2) // 2
+    start = 2 * small.size  # the coefficients, then the gravity block
+    gravity = start + n4 * n5 * terms * N_EEDP
+    for e in range(N_EEDP):
+        values[e] = 0.0
+    for e in range(N_P):
+        p0[e] = 0.0
+    i0, j0, u, v = _around(q4, q5, q, blend)
+    for corner in range(4):
+        a, b = i0 + corner % 2, j0 + corner // 2
+        weight = (u if corner % 2 else 1.0 - u) * (v if corner // 2 else 1.0 - v)
+        if weight == 0.0:
+            continue
+        row = start + (a * n5 + b) * terms * N_EEDP
+        ri = 1.0
+        for i in range(order + 1):
+            c = weight * ri
+            for _ in range(order + 1 - i):
+                block = big[row:row + N_EEDP]
+                for e in range(N_EEDP):
+                    values[e] += c * block[e]
+                row += N_EEDP
+                c *= z
+            ri *= r
+        row = gravity + (a * n5 + b) * g_terms * N_P
+        ri = 1.0
+        for i in range(g_order + 1):
+            c = weight * ri
+            for _ in range(g_order + 1 - i):
+                for e in range(N_P):
+                    p0[e] += c * big[row + e]
+                row += N_P
+                c *= z
+            ri *= r
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _table_into(q, small, big, values, p0):
+    """The EEDPs of the grid point nearest to ``q`` (as :func:`_table_lookup`), into values, p0."""
+    s0, s1, s2, s3 = int(small[3]), int(small[4]), int(small[5]), int(small[6])
+    at = _HEAD
+    i = _nearest(small[at:at + s0], q[1])
+    at += s0
+    j = _nearest(small[at:at + s1], q[2])
+    at += s1
+    k = _nearest(small[at:at + s2], q[3])
+    at += s2
+    m = _nearest(small[at:at + s3], q[4])
+    row = 2 * small.size + (((i * s1 + j) * s2 + k) * s3 + m) * N_EEDP
+    for e in range(N_EEDP):
+        values[e] = big[row + e]
+    for e in range(N_P):
+        p0[e] = values[N_LAMBDA + e]
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _approximated_tick(q, dq, sp, addresses, m):
+    """:func:`approximated_pose` and :func:`approximated_position` for ``m`` coordinates."""
+    (joint_jacobians, t_joint, R_joint, position, R, A, b_minus_g, g_hold, buffer,
+     source) = _law.addressed(addresses, 6)
+    small = source[0:2 * int(source[0:2].view(np.float64)[0])].view(np.float64)
+    if not _inside(small, q):
+        return _law.OUTSIDE
+    n = 6
+    frames, values, p0, mu0, L0, S1, S2, S3, X = _law.approximated_views(buffer, n)
+    for i in range(3):  # the tool's placement: its joint's, then the frame's in it
+        s = t_joint[i]
+        for k in range(3):
+            s += R_joint[i, k] * frames[k]
+        position[i] = s
+        for j in range(3):
+            s = 0.0
+            for k in range(3):
+                s += R_joint[i, k] * frames[3 + 3 * k + j]
+            R[i, j] = s
+    wx, wy, wz = t_joint[0] - frames[15], t_joint[1] - frames[16], t_joint[2] - frames[17]
+    for k in range(3):  # the wrist centre (fixed in the wrist's links) from the shoulder
+        wx += R_joint[0, k] * frames[12 + k]
+        wy += R_joint[1, k] * frames[12 + k]
+        wz += R_joint[2, k] * frames[12 + k]
+    if small[1] == POLY:
+        _poly_into(q, math.sqrt(wx * wx + wy * wy + wz * wz), wz, small, source, values, p0)
+    else:
+        _table_into(q, small, source, values, p0)
+    (Lam, _, mu, p, _, _, _, _, _, _, _, _, _, J, h, _, _, _, _, _, _, _, _) = _law._views(
+        buffer, n)
+    _assemble_into(values, p0, q, dq, Lam, mu, p, mu0, L0, S1, S2, S3)
+    support = int(frames[21])
+    point_jacobian(joint_jacobians, position, support, J)
+    point_acceleration_of_rates(joint_jacobians, dq, position, support, h)
+    if frames[18] != 0.0 or frames[19] != 0.0 or frames[20] != 0.0:  # a tool offset
+        rho, omega = L0[0], L0[1]  # (scratch: L0 is free after the assembly)
+        for i in range(3):
+            rho[i] = R[i, 0] * frames[18] + R[i, 1] * frames[19] + R[i, 2] * frames[20]
+            s = 0.0
+            for k in range(n):
+                s += J[3 + i, k] * dq[k]
+            omega[i] = s
+        tool_point(Lam, mu, p, rho, omega, S1)
+    implied_joint_model(Lam, mu, p, J, h, A, b_minus_g, g_hold, X, n)
+    return _law.law_tick(A, b_minus_g, g_hold, position, R, q, dq, sp, m, m == 6, buffer, n)
+
+
+@numba.njit(cache=True, nogil=True)
+def approximated_pose(q, dq, sp, addresses):
+    r"""One servo tick of a pose task on an approximation's EEDPs, after Pinocchio's kinematics.
+
+    Pinocchio's ``computeJointJacobians`` gives the joints' placements and Jacobians (no A, no
+    b, no g); this kernel does the rest in one call (docs/eedp.md, "The approximated tick").
+    It reads and writes ``q``, ``dq``, the set-point row ``sp`` and the arrays at
+    ``addresses`` (:func:`_law.addressed`: Pinocchio's, the controller's buffer and the
+    source's :meth:`Approximation.runtime`):
+
+    1. outside the source's domain, nothing: it returns :data:`_law.OUTSIDE` (the controller
+       then runs the exact tick);
+    2. the tool's placement from its joint's (Pinocchio's ``data.oMi`` of it) and the
+       buffer's frames row (:func:`_law.approximated_views`), written to Pinocchio's frame
+       (``data.oMf``) as ``updateFramePlacement`` would;
+       the wrist centre's (r0, z0) from the same joint's placement (the centre of a spherical
+       wrist is fixed in each of its links);
+    3. the EEDPs at (0, q*): the polynomials (:func:`_poly_into`) or the look-up
+       (:func:`_table_into`) of ``source`` (:meth:`Approximation.runtime`); the flange's
+       Lambda, mu, p by the rotation by q1 (:func:`_assemble_into`);
+    4. the tool's J and h (:func:`point_acceleration_of_rates`: no ``data.dJ``); with a tool
+       offset, the tool point's EEDPs from the flange's (:func:`tool_point`);
+    5. the joint-space model they imply, :math:`\hat A = J^T \hat\Lambda J`,
+       :math:`\hat b - \hat g = J^T(\hat\mu + \hat\Lambda h - \hat p)`,
+       :math:`-\hat g = -J^T \hat p` (:func:`implied_joint_model`), into Pinocchio's
+       data.M, data.nle and data.g (where the controller's other parts read the model);
+    6. the exact tick's law on them (:func:`_law.law_tick`): the approximated EEDPs as they
+       are, :math:`\Gamma = J^T(\hat\Lambda F_m + \hat\mu - \hat p)`, then the joint limits'
+       potential, the rate and torque limits and the compliance's watch, on :math:`\hat A`
+       and :math:`\hat b - \hat g`.
+
+    Returns:
+        The tick's status (:func:`_law.law_tick`), :data:`_law.OUTSIDE`, or
+        :data:`_law.NOT_POSITIVE` if :math:`\hat A` is not positive definite (the controller
+        then runs the exact tick).
+    """
+    return _approximated_tick(q, dq, sp, addresses, 6)
+
+
+@numba.njit(cache=True, nogil=True)
+def approximated_position(q, dq, sp, addresses):
+    r""":func:`approximated_pose` for a position task (m = 3).
+
+    Steps 1-5 as for a pose; then the EEDPs of the position from the implied model, eq. (45)
+    on :math:`\hat A` (the same as :math:`\Lambda_p = ((\hat\Lambda^{-1})_{pp})^{-1}`,
+    :math:`\mu_p = \Lambda_p (\hat\Lambda^{-1} \hat\mu)_p`,
+    :math:`p_p = \Lambda_p (\hat\Lambda^{-1} \hat p)_p`: docs/eedp.md), the law with the null
+    space's posture, and the limits, as the exact tick.
+    """
+    return _approximated_tick(q, dq, sp, addresses, 3)

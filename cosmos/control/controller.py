@@ -72,6 +72,8 @@ from cosmos.robot import Robot
 _NAN = float("nan")
 # (an Enum member read from its class costs 0.2 us here, a module name 0.01 us)
 _POSE, _POSITION, _JOINT = TaskMode.POSE, TaskMode.POSITION, TaskMode.JOINT
+_OUTSIDE, _CAPPED, _LIMITED, _SLOWED, _STRAYED = (
+    _law.OUTSIDE, _law.CAPPED, _law.LIMITED, _law.SLOWED, _law.STRAYED)
 
 #: The cap on the task's effective inertias near a singularity [kg], scaled units. Below it the
 #: decoupling is exact: for the PUMA 560, wherever the elbow is at least 2 deg from straight
@@ -82,6 +84,11 @@ MAX_INERTIA = 1e5
 #: potential's, with no decoupling to keep, and a point that two joints move (the upper arm's)
 #: is always near singular.
 POINT_MAX_INERTIA = 200.0
+#: Why an operational-space tick on an approximation fell back to the exact EEDPs (the keys of
+#: :attr:`OperationalSpaceController.fallback_reasons`): the configuration outside the
+#: approximation's domain, or the joint-space inertia its EEDPs imply not positive definite.
+OUTSIDE, INDEFINITE = "outside its domain", "its inertia not positive definite"
+FALLBACK_REASONS = (OUTSIDE, INDEFINITE)
 #: A joint's rate limit for the controller when the model gives none [rad/s].
 JOINT_RATE = 2.5
 #: The share of the model's joint speed limits (``model.velocityLimit``) that the controller
@@ -218,14 +225,18 @@ class OperationalSpaceController:
         self.force_sensed = np.zeros(3)
         self._capsule_setup()
         self.source: Any = None  # an EEDP approximation, or None for the exact EEDPs
-        self.fallbacks = 0  # ticks where the approximation did not apply
-        model = self.eedp.model
-        self._wrist_frame = model.getFrameId(approximation.WRIST_FRAME)
-        data = model.createData()  # the shoulder does not move
-        pin.framesForwardKinematics(model, data, self.robot.posture("home"))
-        self._shoulder = data.oMf[model.getFrameId(approximation.SHOULDER_FRAME)].translation.copy()
-        self._r0z0 = np.zeros(2)
-        self._at_flange = not self.robot.tool_offset.any()  # (the approximations' point)
+        self.approximated = 0  # ticks on the approximation
+        self.fallbacks = 0  # operational-space ticks where it did not apply
+        self.fallback_reasons = dict.fromkeys(FALLBACK_REASONS, 0)
+        self._tool_joint = self.eedp.model.frames[self.eedp.frame].parentJoint
+        self._spherical = self._place_wrist()
+        self._place_tool()
+        self._approximate: Any = None  # the approximated tick's kernel, compiled for its args
+        self._approximate_args: tuple[Any, ...] | None = None
+        self._approximate_m = 0  # the task size they are for
+        self._kinematics: Any = None  # (Pinocchio's function, its model and data) for them
+        self._approximate_kept: Any = None  # the arrays at the addresses in those arguments
+        self._approximate_bound = False
         self._args: tuple[Any, ...] | None = None  # the arguments of the tick's kernel
         self._kernel: Any = None  # its dispatcher, or its compiled function for their types
         self._bound = False  # whether _kernel is the compiled function
@@ -328,26 +339,107 @@ class OperationalSpaceController:
     def set_source(self, source: Any) -> None:
         """Take the EEDPs from ``source`` (:mod:`cosmos.control.approximation`), or exactly (None).
 
-        An approximation is of the flange's EEDPs, for a pose task, inside its domain; at
-        every other tick of an operational-space task (a position-only task, a tool point off
-        the flange, a configuration outside the domain) the exact EEDPs are used, and counted
-        in :attr:`fallbacks`. Joint-space ticks (set-up postures) use no EEDPs and are not
+        An approximation is of the flange's EEDPs inside its domain; from them the tick makes
+        the tool point's (a tool offset: :func:`approximation.tool_point`) and a position
+        task's (from the joint-space model they imply), with Pinocchio's kinematics alone
+        (:func:`approximation.approximated_pose`; docs/eedp.md, "The approximated tick"). At
+        an operational-space tick where it does not apply, the exact EEDPs are used, and the
+        tick is counted in :attr:`fallbacks` and under its reason in
+        :attr:`fallback_reasons`; the ticks on the approximation are counted in
+        :attr:`approximated`. Joint-space ticks (set-up postures) use no EEDPs and are not
         counted.
-        """
-        self.source = source
-        self.fallbacks = 0
 
-    def _approximated(self, q: np.ndarray, dq: np.ndarray, setpoint: SetPoint) -> bool:
-        """One tick on the approximated EEDPs, if they apply; False if they do not."""
-        source, eedp, ws = self.source, self.eedp, self._ws
-        if not self._at_flange or not source.inside(q):
-            self.fallbacks += 1
+        Raises:
+            ArgumentError: an approximation for an arm of other than six joints.
+        """
+        if source is not None and not self._spherical:
+            raise ArgumentError("source", "an arm of six joints with a spherical wrist (the "
+                                "EEDP approximations' arm)", f"{self.robot.name}")
+        self.source = source
+        self.approximated = self.fallbacks = 0
+        self.fallback_reasons = dict.fromkeys(FALLBACK_REASONS, 0)
+        self._approximate_args = None
+
+    def _place_wrist(self) -> bool:
+        """The shoulder and the wrist centre for the approximated tick; False if it cannot run.
+
+        The wrist centre (the approximations' (r0, z0) are its coordinates) is fixed in each
+        link of a spherical wrist, so it is kept in the frame of the tool's joint and found
+        from that joint's placement at every tick. False where it is not fixed there (a wrist
+        that is not spherical) or the arm has not six joints.
+        """
+        model, frames = self.eedp.model, self._ws.frames
+        if model.nv != 6:
             return False
-        eedp.rigid_body(q, dq)
-        wrist = pin.updateFramePlacement(eedp.model, eedp.data, self._wrist_frame).translation
-        approximation.shoulder_to_wrist(wrist - self._shoulder, self._r0z0)
-        approximation.assemble(source.values(q, self._r0z0), q, dq, ws.Lambda, ws.mu, ws.p)
-        self._tick(q, dq, setpoint, 6, True)
+        wrist = model.getFrameId(approximation.WRIST_FRAME)
+        shoulder = model.getFrameId(approximation.SHOULDER_FRAME)
+        data = model.createData()
+        centres = []
+        for q in (self.robot.posture("home"), self.robot.posture("home") + 0.3):
+            pin.framesForwardKinematics(model, data, q)
+            joint = data.oMi[self._tool_joint]
+            centres.append(joint.rotation.T @ (data.oMf[wrist].translation - joint.translation))
+        frames[12:15] = centres[0]
+        frames[15:18] = data.oMf[shoulder].translation  # (the shoulder does not move)
+        return bool(np.allclose(centres[0], centres[1], atol=1e-9))
+
+    def _place_tool(self) -> None:
+        """The tool point's placement in its joint's frame, for the approximated tick."""
+        frames, placement = self._ws.frames, self.eedp.model.frames[self.eedp.frame].placement
+        frames[0:3] = placement.translation
+        frames[3:12] = placement.rotation.reshape(-1)  # (row by row)
+        frames[18:21] = self.robot.tool_offset
+        frames[21] = self.eedp.support
+
+    def _approximated(self, q: np.ndarray, dq: np.ndarray, setpoint: SetPoint, m: int) -> bool:
+        """One tick on the approximated EEDPs for ``m`` coordinates; False if they do not apply.
+
+        Pinocchio's kinematics (``computeJointJacobians``: the joints' placements and
+        Jacobians), then one compiled call (:func:`approximation.approximated_pose`, or
+        :func:`approximation.approximated_position`), whose arguments are built and its compiled
+        function taken as :meth:`_tick` does. Where it does not apply (outside the domain, an
+        implied inertia that is not positive definite) nothing of the tick is kept, and the
+        caller runs the exact one.
+        """
+        args = self._approximate_args
+        if (args is None or args[0] is not q or args[1] is not dq
+                or args[2] is not setpoint.cartesian or self._approximate_m != m):
+            eedp = self.eedp
+            data = eedp.data
+            joint = data.oMi[self._tool_joint]
+            source = self.source.runtime()
+            kept = (data.J, joint.translation, joint.rotation, eedp.position, eedp.rotation,
+                    eedp.A, eedp.b_minus_g, eedp.gravity_torque, self._ws.buffer, source)
+            orders = "FCFCFFCCCC"
+            addresses = [_law.address(a, o) for a, o in zip(kept, orders, strict=True)]
+            addresses[9:9] = self._ws.buffer.shape  # (rows, width) after the buffer's
+            addresses.append(source.size)
+            args = self._approximate_args = (q, dq, setpoint.cartesian,
+                                             np.array(addresses, dtype=np.int64))
+            self._approximate_kept = (kept, args)  # (what the addresses point into, kept)
+            self._approximate_m = m
+            self._approximate = (approximation.approximated_pose if m == 6
+                                 else approximation.approximated_position)
+            self._approximate_bound = False
+            self._kinematics = (pin.computeJointJacobians, eedp.model, data)
+        elif not self._approximate_bound:
+            self._approximate = specialised(self._approximate, *args)
+            self._approximate_bound = True
+        kinematics, model, data = self._kinematics
+        kinematics(model, data, q)
+        status = self._approximate(*args)
+        if status < 0 or status == _OUTSIDE:  # (NOT_POSITIVE or OUTSIDE: nothing kept)
+            self.fallbacks += 1
+            self.fallback_reasons[OUTSIDE if status == _OUTSIDE else INDEFINITE] += 1
+            return False
+        self.approximated += 1
+        eedp = self.eedp  # (what eedp.settle does, for a status that is not NOT_POSITIVE)
+        eedp.m = m
+        eedp.capped = bool(status & _CAPPED)
+        self.limited = bool(status & _LIMITED)
+        self.slowed = bool(status & _SLOWED)
+        if status & _STRAYED:
+            self._let_go(q)
         return True
 
     def set_compliance(self, constraint: npt.ArrayLike | None) -> None:
@@ -423,7 +515,7 @@ class OperationalSpaceController:
     def set_tool(self, offset_flange: npt.ArrayLike) -> None:
         """Control the point ``offset_flange`` (3,) [m] of the flange frame from now on."""
         self.robot.set_tool(offset_flange)
-        self._at_flange = not self.robot.tool_offset.any()
+        self._place_tool()
 
     def set_posture(self, q_rest: npt.ArrayLike) -> None:
         """Posture ``q_rest`` (n,) [rad] held in the null space of a redundant task."""
@@ -472,10 +564,9 @@ class OperationalSpaceController:
             self.target[:] = setpoint.position
             self.limited = self.slowed = False
         elif mode is _POSITION:
-            if self.source is not None:
-                self.fallbacks += 1  # (the approximations are of a pose task's EEDPs)
-            self._tick(q, dq, setpoint, 3, False)
-        elif self.source is None or not self._approximated(q, dq, setpoint):
+            if self.source is None or not self._approximated(q, dq, setpoint, 3):
+                self._tick(q, dq, setpoint, 3, False)
+        elif self.source is None or not self._approximated(q, dq, setpoint, 6):
             self._tick(q, dq, setpoint, 6, False)
         if avoiding:
             self._avoid(t)
