@@ -14,7 +14,11 @@ Prints, for the PUMA 560 at a non-singular configuration:
       tool is held into (a set-point under it), with PRESS 15 N on it (force control), and
       with one surface 5 cm away (not touching), against the same loop without a surface, in
       nine interleaved rounds; and the servo tick alone (the controller's command) of the loop
-      with PRESS against that of the loop without a surface.
+      with PRESS against that of the loop without a surface,
+  (f) the servo tick on the EEDP approximations (docs/eedp.md, "The approximated tick"): the
+      polynomials (k = 3, gravity k = 6, blended) and the look-up table, for a pose task and
+      a position task, against the exact tick at the same configuration (inside the
+      approximations' domain), in interleaved rounds, as the ratio of each round.
 
 Medians over repeated batches; the ratio is the figure to compare across machines, since both
 sides are measured in the same run on the same (shared, noisy) machine.
@@ -36,11 +40,14 @@ import numpy as np
 import pinocchio as pin
 
 from cosmos.control import OperationalSpaceController, TaskMode, shapes
+from cosmos.control import approximation as A
 from cosmos.control import orientation as ori
-from cosmos.eedp_report import median_us
+from cosmos.control.setpoint import SetPoint
+from cosmos.eedp_report import GRAVITY_ORDER, load_source, median_us
+from cosmos.errors import CosmosError
 from cosmos.observers.trace import Trace
 from cosmos.plan.trajectory import CartesianLine
-from cosmos.robot import puma560
+from cosmos.robot import Robot, puma560
 from cosmos.servo import ServoLoop
 from cosmos.session import simulated_loop
 from cosmos.sim import Simulator
@@ -112,6 +119,65 @@ def loop_command(loop: ServoLoop) -> Callable[[], object]:
     return command
 
 
+def approximations(robot: Robot) -> list[tuple[str, A.Approximation]]:
+    """The fitted sources of `cosmos eedp fit` if there are, else quick fits of the same kinds.
+
+    A tick's cost depends on the kind, the orders and the blending, not on the nodes or the
+    levels: the quick fits (3 x 3 nodes, 3 levels) cost what the defaults do.
+    """
+    flange = robot.copy()
+    flange.set_tool((0.0, 0.0, 0.0))
+    out = []
+    for kind in ("poly", "table"):
+        try:
+            source = load_source(kind)
+            name = f"{kind} (fitted)"
+        except CosmosError:
+            source = (A.PolynomialEEDP.fit(flange, 3, 3, gravity_order=GRAVITY_ORDER)
+                      if kind == "poly" else A.TableEEDP.fit(flange, 3))
+            name = f"{kind} (quick fit)"
+        assert source is not None
+        out.append((name, source))
+    return out
+
+
+def approximated_ticks(robot: Robot, batch: int, repeats: int) -> None:
+    """(f): the tick on each approximation against the exact tick, in interleaved rounds."""
+    q = np.radians([10.0, 30.0, -160.0, 20.0, 50.0, 30.0])  # inside the domain
+    dq = np.full(robot.nv, 0.1)
+    sources = approximations(robot)
+    for mode, words in ((TaskMode.POSE, "pose"), (TaskMode.POSITION, "position")):
+        exact = OperationalSpaceController(robot)
+        placement = robot.tool_placement(q)
+        setpoint = SetPoint(robot.nv)
+        setpoint.hold(placement.translation + [0.01, 0.0, 0.0],
+                      ori.quat_from_matrix(placement.rotation))
+        ticks: dict[str, Callable[[], object]] = {
+            "exact": lambda c=exact, m=mode, s=setpoint: c.command(q, dq, s, m)}
+        for name, source in sources:
+            controller = OperationalSpaceController(robot)
+            controller.set_source(source)
+            ticks[name] = lambda c=controller, m=mode, s=setpoint: c.command(q, dq, s, m)
+        for tick in ticks.values():
+            tick()
+            tick()
+        times: dict[str, list[float]] = {name: [] for name in ticks}
+        ratios: dict[str, list[float]] = {name: [] for name, _ in sources}
+        for _ in range(5):
+            for name, tick in ticks.items():
+                times[name].append(median_us(tick, repeats=repeats, batch=batch))
+            for name in ratios:
+                ratios[name].append(times[name][-1] / times["exact"][-1])
+        exact_us = statistics.median(times["exact"])
+        print(f"  (f) servo tick on the EEDP approximations, {words} task (m = "
+              f"{6 if mode is TaskMode.POSE else 3}), exact {exact_us:.2f} us:")
+        for name, _ in sources:
+            r = ratios[name]
+            print(f"      {name:18s} {statistics.median(times[name]):8.2f} us   ratio  "
+                  f"{statistics.median(r):5.2f} x the exact tick (median of 5 rounds' ratios, "
+                  f"{min(r):.2f}-{max(r):.2f})")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer repeats (a smoke run)")
@@ -151,6 +217,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  (b) pinocchio.computeAllTerms      {cat:8.2f} us")
     print(f"  (a) servo tick, full pose (m = 6)  {full:8.2f} us   ratio {full / cat:5.2f} x")
     print(f"      servo tick, position (m = 3)   {pos:8.2f} us   ratio {pos / cat:5.2f} x")
+    approximated_ticks(robot, batch, repeats)
     avoiding = OperationalSpaceController(robot)
     for name, row in [  # about the arm near home: the hand, the forearm, the elbow
         ("ball", shapes.obstacle_row("sphere", (0.66, -0.12, 0.58), radius=0.05)),

@@ -445,11 +445,25 @@ def _run(args: argparse.Namespace, stdin: TextIO, stdout: TextIO, stderr: TextIO
         stderr.write(f"{file}: {loop.t:.3f} s simulated in {wall:.2f} s "
                      f"({loop.t / max(wall, 1e-9):.1f}x real time)\n")
     if eedp_source is not None and (progress.enabled or args.stats):
-        ticks = max(loop.ticks, 1)
-        stderr.write(f"{file}: EEDPs from the {args.eedp} approximation at "
-                     f"{100 * (1 - loop.controller.fallbacks / ticks):.0f} % of the ticks (the "
-                     "others outside its domain, exact)\n")
+        stderr.write(f"{file}: {eedp_stats(args.eedp, loop.controller)}\n")
     return status
+
+
+def eedp_stats(kind: str, controller: Any) -> str:
+    """How many operational-space ticks ran on the ``kind`` approximation, and why others did not.
+
+    Joint-space ticks (set-up postures) use no EEDPs and are not counted.
+    """
+    done, fallbacks = controller.approximated, controller.fallbacks
+    ticks = done + fallbacks
+    share = f"{100 * done / ticks:.0f} %" if ticks else "none"
+    line = (f"EEDPs from the {kind} approximation at {share} of the {ticks} operational-space "
+            f"ticks")
+    if not fallbacks:
+        return line + " (none on the exact EEDPs)"
+    reasons = ", ".join(f"{count} {reason}" for reason, count in
+                        controller.fallback_reasons.items() if count)
+    return line + f"; {fallbacks} on the exact EEDPs: {reasons}"
 
 
 def _repl(args: argparse.Namespace, stdin: TextIO, stdout: TextIO, stderr: TextIO) -> int:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+import re
 
 import numpy as np
 import pinocchio as pin
@@ -279,3 +280,277 @@ def test_the_report_compares_with_the_paper():
                 "poly k=3, nearest node", f"poly k=3, gravity k={GRAVITY_ORDER}"):
         assert row in text
     assert "against the paper" in text and "less than the table (the paper: 84 % less" in text
+
+
+# -- the approximated tick (docs/eedp.md, "The approximated tick") --------------------------
+
+#: A configuration inside the domain, away from the joint limits, and its rates.
+Q_IN = np.radians([25.0, 30.0, -160.0, 20.0, 50.0, 30.0])
+DQ_IN = np.array([0.3, -0.2, 0.4, 0.5, -0.3, 0.6])
+TOOL = np.array([0.02, -0.03, 0.15])  # [m], in the flange frame
+
+
+def _controller(tool=(0.0, 0.0, 0.0)):
+    from cosmos.control import OperationalSpaceController
+
+    controller = OperationalSpaceController(puma560(tool))
+    return controller
+
+
+def _setpoint_near(robot, q, shift=(0.01, -0.005, 0.008)):
+    """A pose set-point a few mm from the tool's pose at ``q``, moving."""
+    from cosmos.control import orientation as ori
+    from cosmos.control.setpoint import SetPoint
+
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, q)
+    placement = data.oMf[robot.tool_frame]
+    setpoint = SetPoint(6)
+    setpoint.hold(placement.translation + shift, ori.quat_from_matrix(placement.rotation))
+    setpoint.cartesian[7:10] = (0.05, 0.0, -0.02)  # a velocity set-point: damping acts
+    return setpoint
+
+
+def _flange_eedps(source, robot, q, dq):
+    """The approximation's flange EEDPs at (q, dq), assembled here in numpy (section 10)."""
+    values = source.values(q, A.wrist_coordinates(robot, q[None, :])[0])
+    L0 = np.zeros((6, 6))
+    for n, (i, j) in enumerate(A.UPPER):
+        L0[i, j] = L0[j, i] = values[n]
+    assert np.linalg.eigvalsh(L0 / np.outer(A.SCALE, A.SCALE)).min() > A.MIN_INERTIA
+    C = values[A.GROUPS["mu"]].reshape(len(A.PAIRS), 6)
+    mu0 = sum(C[n] * dq[a] * dq[b] for n, (a, b) in enumerate(A.PAIRS))
+    c, s = np.cos(q[0]), np.sin(q[0])
+    Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    R = np.kron(np.eye(2), Rz)
+    return R @ L0 @ R.T, R @ mu0, R @ values[A.GROUPS["p"]]
+
+
+def _to_tool(Lam, mu, p, rho, omega):
+    """The flange's EEDPs moved to the tool point ``rho`` from it, in numpy (T as in the docs)."""
+    cross = np.array([[0.0, -rho[2], rho[1]], [rho[2], 0.0, -rho[0]], [-rho[1], rho[0], 0.0]])
+    T = np.eye(6)
+    T[0:3, 3:6] = -cross
+    Ti = np.linalg.inv(T)
+    c = np.concatenate([np.cross(omega, np.cross(omega, rho)), np.zeros(3)])
+    return Ti.T @ Lam @ Ti, Ti.T @ (mu - Lam @ c), Ti.T @ p
+
+
+def _tool_kinematics(robot, q, dq):
+    """J, h = J-dot q-dot and the rotation of the tool at (q, dq), from Pinocchio."""
+    model, data = robot.model, robot.model.createData()
+    pin.forwardKinematics(model, data, q, dq, np.zeros(6))
+    pin.computeJointJacobians(model, data, q)
+    pin.updateFramePlacements(model, data)
+    frame = robot.tool_frame
+    J = pin.getFrameJacobian(model, data, frame, pin.LOCAL_WORLD_ALIGNED)
+    h = pin.getFrameClassicalAcceleration(model, data, frame, pin.LOCAL_WORLD_ALIGNED).vector
+    return J, h, data.oMf[frame].rotation.copy()
+
+
+@pytest.fixture(scope="module")
+def small_poly(robot):
+    """A quick source (k = 2 on 3 x 3 nodes, gravity k = 4): the arithmetic, not the accuracy."""
+    return A.PolynomialEEDP.fit(robot, 2, 3, gravity_order=4)
+
+
+@pytest.mark.parametrize("tool", [(0.0, 0.0, 0.0), tuple(TOOL)], ids=["flange", "tool"])
+def test_the_approximated_tick_is_the_law_on_the_approximations_eedps(small_poly, robot, tool):
+    """Gamma = J^T (Lambda F_m + mu - p) on the approximation's EEDPs, and the model they imply."""
+    from cosmos.control import TaskMode
+
+    controller = _controller(tool)
+    controller.set_source(small_poly)
+    arm = controller.robot
+    setpoint = _setpoint_near(arm, Q_IN)
+    tau = controller.command(Q_IN, DQ_IN, setpoint, TaskMode.POSE).copy()
+    assert controller.approximated == 1 and controller.fallbacks == 0
+    assert not controller.limited and not controller.eedp.capped
+    Lam, mu, p = _flange_eedps(small_poly, robot, Q_IN, DQ_IN)
+    J, h, R = _tool_kinematics(arm, Q_IN, DQ_IN)
+    if any(tool):
+        Lam, mu, p = _to_tool(Lam, mu, p, R @ TOOL, (J @ DQ_IN)[3:6])
+    F_m = controller._ws.state[12:18]  # the law's input (the state row's F_m)
+    expected = J.T @ (Lam @ F_m + mu - p)
+    np.testing.assert_allclose(tau, expected, rtol=1e-9, atol=1e-9 * np.abs(expected).max())
+    eedp = controller.eedp
+    np.testing.assert_allclose(eedp.Lambda, Lam, rtol=1e-9, atol=1e-9 * np.abs(Lam).max())
+    # The pose it wrote to Pinocchio's frame, and the joint-space model the EEDPs imply.
+    placement = arm.tool_placement(Q_IN)
+    np.testing.assert_allclose(eedp.position, placement.translation, atol=1e-12)
+    np.testing.assert_allclose(eedp.rotation, placement.rotation, atol=1e-12)
+    np.testing.assert_allclose(controller.error[0:3], placement.translation - setpoint.position,
+                               atol=1e-12)
+    A_hat = J.T @ Lam @ J
+    np.testing.assert_allclose(eedp.A, A_hat, rtol=1e-9, atol=1e-9 * np.abs(A_hat).max())
+    b_hat = J.T @ (mu + Lam @ h - p)
+    np.testing.assert_allclose(eedp.b_minus_g, b_hat, rtol=1e-9, atol=1e-9 * np.abs(b_hat).max())
+    np.testing.assert_allclose(eedp.gravity_torque, -J.T @ p, rtol=1e-9, atol=1e-9)
+
+
+@pytest.mark.parametrize("mode", ["pose", "position"])
+@pytest.mark.parametrize("tool", [(0.0, 0.0, 0.0), tuple(TOOL)], ids=["flange", "tool"])
+def test_on_the_exact_eedps_the_approximated_tick_is_the_exact_tick(robot, mode, tool):
+    """A one-point table holding the exact flange EEDPs at q*: the tick of the exact model.
+
+    (To the table's float32 storage: 6e-8 of each EEDP.)
+    """
+    from cosmos.control import TaskMode
+
+    q_star = Q_IN.copy()
+    q_star[0] = q_star[5] = 0.0
+    table = A.TableEEDP([[q] for q in q_star[1:5]], A.exact_values(robot, q_star[None, :])
+                        .reshape(1, 1, 1, 1, A.N_EEDP), A.Domain())
+    task = TaskMode.POSE if mode == "pose" else TaskMode.POSITION
+    exact, approximated = _controller(tool), _controller(tool)
+    approximated.set_source(table)
+    setpoint = _setpoint_near(exact.robot, Q_IN)
+    tau = exact.command(Q_IN, DQ_IN, setpoint, task).copy()
+    A_exact = exact.eedp.A.copy()
+    tau_hat = approximated.command(Q_IN, DQ_IN, setpoint, task)
+    assert approximated.approximated == 1
+    np.testing.assert_allclose(approximated.eedp.A, A_exact, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(tau_hat, tau, rtol=1e-5, atol=1e-5 * np.abs(tau).max())
+    assert np.linalg.norm(tau_hat - tau) > 0.0  # (the table's rounding: not the same path)
+
+
+def test_the_tool_points_eedps_follow_from_the_flanges_by_the_rigid_transformation(robot):
+    """tool_point on the flange's exact EEDPs gives the tool point's exact EEDPs, to 1e-9."""
+    flange, tool = ExactEEDP(robot, 1e9), ExactEEDP(puma560(TOOL), 1e9)  # (uncapped)
+    rng = np.random.default_rng(5)
+    Lam, mu, p, X = np.zeros((6, 6)), np.zeros(6), np.zeros(6), np.zeros((6, 6))
+    for q in A.Domain().sample(6, rng):
+        q[0], q[5] = rng.uniform(-2.0, 2.0, 2)
+        dq = rng.uniform(-1.5, 1.5, 6)
+        flange.update(q, dq)
+        tool.update(q, dq)
+        assert not flange.capped and not tool.capped
+        Lam[:], mu[:], p[:] = flange.Lambda, flange.mu, flange.p
+        rho = flange.rotation @ TOOL
+        A.tool_point(Lam, mu, p, rho, flange.J[3:6] @ dq, X)
+        scale = np.abs(tool.Lambda).max()
+        np.testing.assert_allclose(Lam, tool.Lambda, rtol=1e-9, atol=1e-9 * scale)
+        np.testing.assert_allclose(mu, tool.mu, rtol=1e-9, atol=1e-9 * np.abs(tool.mu).max())
+        np.testing.assert_allclose(p, tool.p, rtol=1e-9, atol=1e-9 * np.abs(tool.p).max())
+        assert np.abs(Lam - flange.Lambda).max() > 1e-3 * scale  # (the offset matters)
+
+
+def test_a_position_tasks_eedps_follow_from_the_full_ones(robot, small_poly):
+    r"""Lambda_p = ((Lambda^-1)_pp)^-1, mu_p = Lambda_p (Lambda^-1 mu)_p, p_p likewise.
+
+    Against the exact redundant forms (eq. 45) to 1e-9; and the approximated position tick's
+    EEDPs are these of the approximation's full ones.
+    """
+    from cosmos.control import TaskMode
+
+    def position_part(Lam, mu, p):
+        inverse = np.linalg.inv(Lam)
+        Lam_p = np.linalg.inv(inverse[0:3, 0:3])
+        return Lam_p, Lam_p @ (inverse @ mu)[0:3], Lam_p @ (inverse @ p)[0:3]
+
+    eedp = ExactEEDP(puma560(TOOL), 1e9)  # (uncapped)
+    rng = np.random.default_rng(9)
+    for q in A.Domain().sample(5, rng):
+        dq = rng.uniform(-1.5, 1.5, 6)
+        eedp.update(q, dq)
+        expected = position_part(eedp.Lambda.copy(), eedp.mu.copy(), eedp.p.copy())
+        eedp.update(q, dq, 3)
+        for got, want in zip((eedp.Lambda, eedp.mu, eedp.p), expected, strict=True):
+            np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9 * np.abs(want).max())
+    controller = _controller(tuple(TOOL))
+    controller.set_source(small_poly)
+    controller.command(Q_IN, DQ_IN, _setpoint_near(controller.robot, Q_IN), TaskMode.POSITION)
+    assert controller.approximated == 1 and controller.eedp.m == 3
+    Lam, mu, p = _flange_eedps(small_poly, robot, Q_IN, DQ_IN)
+    J, _, R = _tool_kinematics(controller.robot, Q_IN, DQ_IN)
+    for got, want in zip((controller.eedp.Lambda, controller.eedp.mu, controller.eedp.p),
+                         position_part(*_to_tool(Lam, mu, p, R @ TOOL, (J @ DQ_IN)[3:6])),
+                         strict=True):
+        np.testing.assert_allclose(got, want, rtol=1e-8, atol=1e-8 * np.abs(want).max())
+
+
+def test_j_dot_q_dot_from_the_joint_jacobians_alone_is_pinocchios(robot):
+    from cosmos.control._kinematics import point_acceleration, point_acceleration_of_rates
+
+    model, data = robot.model, robot.model.createData()
+    rng = np.random.default_rng(2)
+    point, h, h_rates = np.array([0.3, -0.2, 0.6]), np.zeros(6), np.zeros(6)
+    for _ in range(5):
+        q, dq = rng.uniform(-2.0, 2.0, 6), rng.uniform(-2.0, 2.0, 6)
+        pin.computeJointJacobiansTimeVariation(model, data, q, dq)
+        point_acceleration(data.J, data.dJ, dq, point, 5, h)
+        point_acceleration_of_rates(data.J, dq, point, 5, h_rates)
+        np.testing.assert_allclose(h_rates, h, rtol=1e-12, atol=1e-12 * np.abs(h).max())
+        assert np.abs(h).max() > 0.1
+
+
+def test_the_fallbacks_are_counted_with_their_reasons(small_poly):
+    from cosmos.control import TaskMode
+    from cosmos.control.controller import OUTSIDE
+
+    controller = _controller(tuple(TOOL))
+    controller.set_source(small_poly)
+    setpoint = _setpoint_near(controller.robot, Q_IN)
+    outside = Q_IN.copy()
+    outside[4] = np.radians(8.0)  # |q5| under 20 deg
+    for q, mode in [(Q_IN, TaskMode.POSE), (Q_IN, TaskMode.POSITION), (outside, TaskMode.POSE),
+                    (outside, TaskMode.POSITION), (Q_IN, TaskMode.JOINT)]:
+        controller.command(q, DQ_IN, setpoint, mode)
+    assert controller.approximated == 2
+    assert controller.fallbacks == 2 and controller.fallback_reasons[OUTSIDE] == 2
+    assert sum(controller.fallback_reasons.values()) == 2  # (the joint-space tick: not counted)
+    exact = _controller(tuple(TOOL))
+    np.testing.assert_array_equal(controller.command(outside, DQ_IN, setpoint),
+                                  exact.command(outside, DQ_IN, setpoint))
+    controller.set_source(small_poly)
+    assert controller.approximated == controller.fallbacks == 0  # (counted afresh)
+
+
+def test_cosmos_run_stats_say_how_many_ticks_fell_back_and_why(small_poly, tmp_path, capsys):
+    from importlib import resources
+
+    path = tmp_path / "poly.npz"
+    small_poly.save(path)
+    program = tmp_path / "p.cos"
+    program.write_text("MOVE JOINTS (0, 45, -180, 0, 10, 0) DEG IN 0.5 S  # |q5| < 20 deg\n"
+                       "MOVE BY (0, 0, 0.01) IN 0.3 S\n"
+                       "HOME\n"
+                       "MOVE BY (0, 0, 0.01) IN 0.3 S\n")
+    main(["run", str(program), "--eedp", "poly", "--eedp-file", str(path), "--stats"])
+    err = capsys.readouterr().err
+    line = next(row for row in err.splitlines() if "EEDPs from" in row)
+    found = re.search(r"EEDPs from the poly approximation at (\d+) % of the (\d+) "
+                      r"operational-space ticks; (\d+) on the exact EEDPs: (\d+) outside its "
+                      r"domain$", line)
+    assert found, line
+    share, ticks, fallbacks, outside = (int(g) for g in found.groups())
+    assert fallbacks == outside >= 300  # the first move's 0.3 s at 1000 Hz, and its settling
+    assert ticks - fallbacks >= 300 and share == round(100 * (ticks - fallbacks) / ticks)
+    tour = tmp_path / "orient_free.cos"  # a tool offset and position-only moves
+    tour.write_text(resources.files("cosmos.programs").joinpath("orient_free.cos")
+                    .read_text(encoding="utf-8"))
+    main(["run", str(tour), "--eedp", "poly", "--eedp-file", str(path), "--stats"])
+    err = capsys.readouterr().err
+    assert re.search(r"EEDPs from the poly approximation at 100 % of the \d+ operational-space "
+                     r"ticks \(none on the exact EEDPs\)", err), err
+
+
+def test_the_approximated_tick_keeps_the_joints_within_their_torque_and_rate_limits(small_poly):
+    """The limits clamp the approximated command as the exact one's (on the implied model)."""
+    from cosmos.control import TaskMode
+
+    controller = _controller()
+    controller.set_source(small_poly)
+    setpoint = _setpoint_near(controller.robot, Q_IN, shift=(0.25, -0.2, 0.2))  # far: a big F_m
+    dq = DQ_IN.copy()
+    dq[0] = 0.99 * controller.joint_rate[0]  # joint 1 about at its rate limit
+    tau = controller.command(Q_IN, dq, setpoint, TaskMode.POSE)
+    assert controller.approximated == 1 and controller.limited
+    assert np.all(np.abs(tau) <= controller.torque_limit)
+    eedp = controller.eedp  # (the servo period: 1 ms until a clock says otherwise)
+    qdd = np.linalg.solve(eedp.A, tau - eedp.b_minus_g)
+    ahead = np.abs(dq + 1e-3 * qdd)
+    assert np.all(ahead <= controller.joint_rate * (1.0 + 1e-9))
+    at_rate = np.isclose(ahead, controller.joint_rate, rtol=1e-6)
+    at_torque = np.isclose(np.abs(tau), 0.999 * controller.torque_limit, rtol=1e-6)
+    assert at_rate.any() or at_torque.any()  # (a limit is what holds the command back)

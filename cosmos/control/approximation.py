@@ -36,9 +36,13 @@ deg and :math:`20 \le |q_5| \le 95` deg. Its edges keep away from where (r0, z0)
 good coordinates or the EEDPs grow without bound: the straight elbow (q3 = -87.31 deg, not
 -90: the forearm's offset a3 tilts it by atan(a3 / d4) = 2.69 deg; a singularity, and where the
 two elbow branches meet at the same (r0, z0)), the wrist above the shoulder (where z0 folds
-over: two q2 give one (r0, z0)) and the wrist singularity (q5 = 0). Outside it, for a tool
-point other than the flange and for a position-only task, the controller uses the exact EEDPs
-for that tick (and counts it as a fallback).
+over: two q2 give one (r0, z0)) and the wrist singularity (q5 = 0). Outside it the controller
+uses the exact EEDPs for that tick (and counts it as a fallback).
+
+**The approximated tick** (:func:`approximated_pose`, :func:`approximated_position`) needs
+only Pinocchio's kinematics: it evaluates the EEDPs, assembles the flange's, moves them to the
+tool point (:func:`tool_point`), forms the joint-space model they imply
+(:func:`implied_joint_model`) and runs the exact tick's law on it, in one compiled call.
 """
 
 from __future__ import annotations
@@ -276,12 +280,6 @@ class Approximation:
     def _runtime_arrays(self) -> np.ndarray:  # pragma: no cover
         raise NotImplementedError
 
-
-def _runtime(numbers: np.ndarray, *values: np.ndarray) -> np.ndarray:
-    """``[len, *numbers]`` (float64) as float32 slots, then ``values`` (float32): one array."""
-    head = np.concatenate([[numbers.size + 1.0], numbers]).astype(np.float64)
-    return np.concatenate([head.view(np.float32), *(v.astype(np.float32) for v in values)])
-
     @property
     def stored(self) -> int:
         """How many numbers it stores."""
@@ -307,6 +305,12 @@ def _runtime(numbers: np.ndarray, *values: np.ndarray) -> np.ndarray:
 
     def _arrays(self) -> dict[str, np.ndarray]:  # pragma: no cover
         raise NotImplementedError
+
+
+def _runtime(numbers: np.ndarray, *values: np.ndarray) -> np.ndarray:
+    """``[len, *numbers]`` (float64) as float32 slots, then ``values`` (float32): one array."""
+    head = np.concatenate([[numbers.size + 1.0], numbers]).astype(np.float64)
+    return np.concatenate([head.view(np.float32), *(v.astype(np.float32) for v in values)])
 
 
 class TableEEDP(Approximation):
