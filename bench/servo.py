@@ -18,7 +18,9 @@ Prints, for the PUMA 560 at a non-singular configuration:
   (f) the servo tick on the EEDP approximations (docs/eedp.md, "The approximated tick"): the
       polynomials (k = 3, gravity k = 6, blended) and the look-up table, for a pose task and
       a position task, against the exact tick at the same configuration (inside the
-      approximations' domain), in interleaved rounds, as the ratio of each round.
+      approximations' domain): in five rounds, each the least time of a batch of each tick
+      over batches taken in turn (another process only adds to a batch's time), the median of
+      the rounds' ratios.
 
 Medians over repeated batches; the ratio is the figure to compare across machines, since both
 sides are measured in the same run on the same (shared, noisy) machine.
@@ -141,6 +143,24 @@ def approximations(robot: Robot) -> list[tuple[str, A.Approximation]]:
     return out
 
 
+def least_us(calls: dict[str, Callable[[], object]], repeats: int, batch: int
+             ) -> dict[str, float]:
+    """The least time [us] of one call of each, over ``repeats`` batches of each in turn.
+
+    On a shared machine another process only ever adds to a batch's time, so the least batch
+    is the call's own cost; the batches of the calls alternate, so that they are compared
+    over the same minutes.
+    """
+    least = dict.fromkeys(calls, float("inf"))
+    for _ in range(repeats):
+        for name, call in calls.items():
+            start = time.perf_counter()
+            for _ in range(batch):
+                call()
+            least[name] = min(least[name], (time.perf_counter() - start) / batch * 1e6)
+    return least
+
+
 def approximated_ticks(robot: Robot, batch: int, repeats: int) -> None:
     """(f): the tick on each approximation against the exact tick, in interleaved rounds."""
     q = np.radians([10.0, 30.0, -160.0, 20.0, 50.0, 30.0])  # inside the domain
@@ -164,8 +184,9 @@ def approximated_ticks(robot: Robot, batch: int, repeats: int) -> None:
         times: dict[str, list[float]] = {name: [] for name in ticks}
         ratios: dict[str, list[float]] = {name: [] for name, _ in sources}
         for _ in range(5):
-            for name, tick in ticks.items():
-                times[name].append(median_us(tick, repeats=repeats, batch=batch))
+            least = least_us(ticks, 4 * repeats, batch // 4)
+            for name in ticks:
+                times[name].append(least[name])
             for name in ratios:
                 ratios[name].append(times[name][-1] / times["exact"][-1])
         exact_us = statistics.median(times["exact"])

@@ -512,7 +512,7 @@ def test_cosmos_run_stats_say_how_many_ticks_fell_back_and_why(small_poly, tmp_p
     path = tmp_path / "poly.npz"
     small_poly.save(path)
     program = tmp_path / "p.cos"
-    program.write_text("MOVE JOINTS (0, 45, -180, 0, 10, 0) DEG IN 0.5 S  # |q5| < 20 deg\n"
+    program.write_text("MOVE JOINTS (0, 45, -180, 0, 10, 0) DEG IN 1 S  # |q5| < 20 deg\n"
                        "MOVE BY (0, 0, 0.01) IN 0.3 S\n"
                        "HOME\n"
                        "MOVE BY (0, 0, 0.01) IN 0.3 S\n")

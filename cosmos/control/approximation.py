@@ -1046,8 +1046,8 @@ def _poly_into(q, r0, z0, small, big, values, p0):
     """The polynomials of a source's runtime array at (r0, z0), into ``values`` and ``p0``.
 
     The sums of :func:`_polynomial` (the monomials r^i z^j in the order of
-    :func:`monomials`), over the 153 EEDPs of the main block (one contiguous sum each, which
-    the compiler vectorises), and p* from the gravity block into ``p0``.
+    :func:`monomials`), over the 153 EEDPs of the main block (contiguous sums, two terms at
+    a time, which the compiler vectorises), and p* from the gravity block into ``p0``.
     """
     blend = small[2] != 0.0
     n4, n5, order, g_order = int(small[3]), int(small[4]), int(small[5]), int(small[6])
@@ -1073,12 +1073,19 @@ def _poly_into(q, r0, z0, small, big, values, p0):
         ri = 1.0
         for i in range(order + 1):
             c = weight * ri
-            for _ in range(order + 1 - i):
+            left = order + 1 - i  # the terms r^i z^j, j = 0 .. order - i: two at a time
+            while left > 1:
+                block, after, cz = big[row:row + N_EEDP], big[row + N_EEDP:row + 2 * N_EEDP], c * z
+                for e in range(N_EEDP):
+                    values[e] += c * block[e] + cz * after[e]
+                row += 2 * N_EEDP
+                c = cz * z
+                left -= 2
+            if left:
                 block = big[row:row + N_EEDP]
                 for e in range(N_EEDP):
                     values[e] += c * block[e]
                 row += N_EEDP
-                c *= z
             ri *= r
         row = gravity + (a * n5 + b) * g_terms * N_P
         ri = 1.0
