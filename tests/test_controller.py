@@ -315,16 +315,18 @@ def test_the_rate_limits_come_from_the_model_where_it_has_them():
     assert OperationalSpaceController(robot, joint_rate=1.5).joint_rate.tolist() == [1.5] * 6
 
 
-def test_position_only_ticks_count_as_fallbacks_of_an_approximation():
+def test_position_only_ticks_run_on_an_approximation_inside_its_domain():
+    from cosmos.control.approximation import TableEEDP
+
     robot = puma560()
     controller = OperationalSpaceController(robot)
-    controller.set_source(object())  # (a position-only tick never asks the source)
+    controller.set_source(TableEEDP.fit(robot, 2))  # (HOME is inside its domain)
     setpoint = SetPoint(6)
     setpoint.hold(pose_of(robot, HOME)[0], (1.0, 0.0, 0.0, 0.0))
     for _ in range(3):
         controller.command(HOME, np.zeros(6), setpoint, TaskMode.POSITION)
     controller.command(HOME, np.zeros(6), setpoint, TaskMode.JOINT)  # no EEDPs: not counted
-    assert controller.fallbacks == 3
+    assert controller.approximated == 3 and controller.fallbacks == 0
 
 
 def test_the_repulsion_figures_in_the_docs_are_the_codes():
