@@ -316,3 +316,17 @@ def test_check_simulate_reports_the_ur5_margins(runs):
                            "--robot", "ur5")
     assert (status, err) == (0, "")
     assert '"status": 0' in out
+
+
+def test_a_loaded_arms_hand_is_its_last_links_capsule_in_the_obstacle_check(arms):
+    """The tool point 180 mm from a ball's surface: clear for the PUMA's 40 mm hand, not for
+    the Panda's (its last capsule, link 7 with the hand, 113 mm)."""
+    source = ("AVOID SPHERE ball CENTER (0.45, 0.0, 0.45) RADIUS 0.05\n"
+              "MOVE TO (0.45, 0.0, 0.68) IN 2 S\n")
+    compile_source(source, "arm.cos")  # the PUMA: 180 - 40 mm is beyond the 100 mm margin
+    panda, kinematics = arms["panda"]
+    hand = panda.spec.capsules[-1].radius
+    assert 0.1 < hand < 0.13
+    [error] = errors_of(source, kinematics)
+    assert (error.line, error.column) == (2, 1)
+    assert f"the hand (radius {hand * 1e3:.0f} mm) would be within its margin" in error.message

@@ -1558,7 +1558,10 @@ class Compiler:
         """
         if not self.obstacles:
             return
-        hand = max((c.radius for c in self.robot.capsules if c.end == "tool"), default=0.0)
+        capsules = self.robot.capsules
+        hand = max((c.radius for c in capsules if c.end == "tool"), default=None)
+        if hand is None:  # (a loaded arm's last capsule is the flange's link, its hand)
+            hand = capsules[-1].radius if capsules else 0.0
         for name, row in self.obstacles.items():
             if row is None:
                 continue
