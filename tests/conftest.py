@@ -2,7 +2,14 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Iterator
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -83,3 +90,60 @@ def run_line(q_start, p1, q1, duration, *, kp=400.0, kv=None, settle=1.0,
 
 
 HOME = np.radians([0.0, 45.0, -180.0, 0.0, 45.0, 0.0])
+
+
+# ---------------------------------------------------------------- numba's cache, warmed once
+
+PROGRAMS = Path(__file__).resolve().parents[1] / "programs"
+
+
+def _warming_lanes(folder: str) -> list[list[list[str]]]:
+    """Commands that between them compile every kernel the suite uses, in three lanes."""
+    cosmos = [sys.executable, "-m", "cosmos"]
+    poly = os.path.join(folder, "poly.npz")
+
+    def run(program: str, *options: str) -> list[str]:
+        return [*cosmos, "run", str(PROGRAMS / program), *options]
+
+    return [
+        [[*cosmos, "eedp", "fit", "poly", "--order", "1", "--gravity-order", "1", "--nodes",
+          "2", "-o", poly],  # (a coarse fit: only its kernels matter here)
+         run("eedp_tour.cos", "--eedp", "poly", "--eedp-file", poly),
+         run("orient_free.cos", "--eedp", "poly", "--eedp-file", poly)],
+        [run("tour.cos"), run("orient_free.cos"), run("press_push.cos"),
+         run("avoid_cylinder.cos"), run("comply_plane.cos")],
+        [run("panda_tour.cos", "--robot", "panda"), run("ur5_tour.cos", "--robot", "ur5")],
+    ]
+
+
+def pytest_sessionstart(session: pytest.Session) -> None:
+    """Under pytest-xdist, compile the kernels into numba's cache before the workers start.
+
+    On a new install numba compiles each kernel the first time it is called (several minutes
+    in all, the servo ticks being large functions), and each worker that calls it first
+    compiles it again. Run here once, in lanes side by side (a program each, their outcome
+    not looked at: the tests judge the programs), the workers then load every kernel from the
+    cache. With the cache already warm this takes the programs' own few seconds.
+    """
+    config = session.config
+    if hasattr(config, "workerinput") or not getattr(config.option, "numprocesses", None):
+        return  # (a worker, or a run without workers: each test compiles what it needs)
+    with tempfile.TemporaryDirectory() as folder:  # (the cwd too: the installed package runs)
+        lanes = [iter(lane) for lane in _warming_lanes(folder)]
+
+        def start(lane: Iterator[list[str]]) -> subprocess.Popen | None:
+            command = next(lane, None)
+            return None if command is None else subprocess.Popen(
+                command, cwd=folder, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+        running = {i: start(lane) for i, lane in enumerate(lanes)}
+        deadline = time.monotonic() + 1800.0
+        while any(process is not None for process in running.values()):
+            time.sleep(0.2)
+            for i, process in running.items():
+                if process is not None and (process.poll() is not None
+                                            or time.monotonic() > deadline):
+                    if process.returncode is None:
+                        process.kill()
+                        process.wait()
+                    running[i] = start(lanes[i])

@@ -231,13 +231,20 @@ def run_sweep(sweep: Sweep, client: Client, *, servo_rate: float = 1000.0,
 def _outcome(future: Any) -> Outcome:
     """A finished task's outcome.
 
-    An error row when it raised; :data:`_DIED` when its worker died under it.
+    An error row when it raised; :data:`_DIED` when its worker died under it, or after it
+    finished but before its result was gathered (a variant queued or finished beside one that
+    kills its worker is tried again, not made an error row).
     """
     from distributed import KilledWorker
 
     if future.status == "finished":
-        status, failing, reason, margins = future.result()
+        try:
+            status, failing, reason, margins = future.result()
+        except Exception:  # noqa: BLE001 (it ran; its result was on a worker that then died)
+            return _DIED
         return int(status), failing, reason, dict(margins)
+    if future.status == "lost":  # (the same: the worker holding its result died)
+        return _DIED
     if future.status == "cancelled":
         return ERROR, None, "the task was cancelled on the cluster", {}
     error = future.exception()
