@@ -128,6 +128,7 @@ def pytest_sessionstart(session: pytest.Session) -> None:
     config = session.config
     if hasattr(config, "workerinput") or not getattr(config.option, "numprocesses", None):
         return  # (a worker, or a run without workers: each test compiles what it needs)
+    began = time.monotonic()
     with tempfile.TemporaryDirectory() as folder:  # (the cwd too: the installed package runs)
         lanes = [iter(lane) for lane in _warming_lanes(folder)]
 
@@ -147,3 +148,15 @@ def pytest_sessionstart(session: pytest.Session) -> None:
                         process.kill()
                         process.wait()
                     running[i] = start(lanes[i])
+    config.stash[_WARMED] = time.monotonic() - began
+
+
+_WARMED = pytest.StashKey[float]()
+
+
+def pytest_terminal_summary(terminalreporter: pytest.TerminalReporter,
+                            config: pytest.Config) -> None:
+    """Say how long the warming took: pytest's own time of the session leaves it out."""
+    if _WARMED in config.stash:
+        terminalreporter.write_line(f"numba's kernels compiled into its cache before the "
+                                    f"tests (pytest_sessionstart): {config.stash[_WARMED]:.0f} s")
