@@ -19,7 +19,7 @@ import numpy as np
 import pinocchio as pin
 
 from cosmos.errors import ArgumentError
-from cosmos.robot.spec import ArmKinematics, Capsule
+from cosmos.robot.spec import ArmKinematics, Capsule, named_posture
 from cosmos.robot.workspace import ChainWorkspace
 
 if TYPE_CHECKING:
@@ -106,11 +106,7 @@ class ModelKinematics:
 
     def posture(self, name: str) -> tuple[float, ...]:
         """A named posture (n,) [rad]; the error lists the names that exist."""
-        try:
-            return self.postures[name]
-        except KeyError:
-            known = ", ".join(sorted(self.postures))
-            raise ArgumentError("posture", f"one of {known}", repr(name)) from None
+        return named_posture(self.postures, name)  # type: ignore[no-any-return]
 
     def flange_transform(self, q: tuple[float, ...] | list[float]
                          ) -> tuple[tuple[float, float, float, float], ...]:

@@ -94,11 +94,7 @@ class ArmSpec:
 
     def posture(self, name: str) -> np.ndarray:
         """A named posture (n,) [rad]; the error lists the names that exist."""
-        try:
-            return self.postures[name].copy()
-        except KeyError:
-            known = ", ".join(sorted(self.postures))
-            raise ArgumentError("posture", f"one of {known}", repr(name)) from None
+        return named_posture(self.postures, name).copy()
 
     def check_configuration(self, q: npt.ArrayLike, name: str = "q") -> np.ndarray:
         """Return ``q`` as joint angles (n,) [rad], checked for shape, NaN and the limits."""
@@ -119,6 +115,15 @@ class ArmSpec:
         return ArmKinematics(self.name, self.dh, _floats(self.lower), _floats(self.upper),
                              {name: _floats(q) for name, q in self.postures.items()},
                              self.capsules, _floats(self.torque_limit))
+
+
+def named_posture(postures: dict[str, Any], name: str) -> Any:
+    """The posture ``name`` of ``postures``; the error lists the names that exist."""
+    try:
+        return postures[name]
+    except KeyError:
+        known = ", ".join(sorted(postures))
+        raise ArgumentError("posture", f"one of {known}", repr(name)) from None
 
 
 def _floats(values: Any) -> tuple[float, ...]:
@@ -153,11 +158,7 @@ class ArmKinematics:
 
     def posture(self, name: str) -> tuple[float, ...]:
         """A named posture (n,) [rad]; the error lists the names that exist."""
-        try:
-            return self.postures[name]
-        except KeyError:
-            known = ", ".join(sorted(self.postures))
-            raise ArgumentError("posture", f"one of {known}", repr(name)) from None
+        return named_posture(self.postures, name)
 
     def flange_transform(self, q: tuple[float, ...] | list[float]
                          ) -> tuple[tuple[float, float, float, float], ...]:

@@ -42,7 +42,7 @@ import pinocchio as pin
 
 from cosmos import _checks
 from cosmos.errors import ArgumentError, CosmosError
-from cosmos.robot.spec import Capsule
+from cosmos.robot.spec import Capsule, named_posture
 
 if TYPE_CHECKING:
     from cosmos.robot.model import Robot
@@ -118,11 +118,7 @@ class UrdfArm:
 
     def posture(self, name: str) -> np.ndarray:
         """A named posture (n,) [rad]; the error lists the names that exist."""
-        try:
-            return self.postures[name].copy()
-        except KeyError:
-            known = ", ".join(sorted(self.postures))
-            raise ArgumentError("posture", f"one of {known}", repr(name)) from None
+        return named_posture(self.postures, name).copy()
 
     def check_configuration(self, q: npt.ArrayLike, name: str = "q") -> np.ndarray:
         """Return ``q`` as joint angles (n,) [rad], checked for shape, NaN and the limits."""
