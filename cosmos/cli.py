@@ -78,20 +78,24 @@ def robot_choice(args: argparse.Namespace) -> tuple[str, str | None]:
     return robot, tool_frame
 
 
-def load_robot(args: argparse.Namespace) -> Any:
+def load_robot(args: argparse.Namespace, stderr: TextIO | None = None) -> Any:
     """The arm of ``--robot`` (a :class:`cosmos.robot.Robot`), or None for the PUMA 560.
 
     The PUMA is None so that a plain check of a PUMA program loads neither numpy nor
     Pinocchio (its compiler reads the parameter table); any other arm is loaded here, and a
     bad one (an unknown name, a file that cannot be used) is a ``cosmos: error:`` before
-    anything moves.
+    anything moves. What of a file could not be read (meshes that did not load: the arm's
+    ``notes``) is a ``cosmos: warning:`` on ``stderr`` (default: the process's).
     """
     robot, tool_frame = robot_choice(args)
     if robot == "puma560":
         return None
     from cosmos.robot import load
 
-    return load(robot, tool_frame)
+    loaded = load(robot, tool_frame)
+    for note in getattr(loaded.spec, "notes", ()):
+        (stderr or sys.stderr).write(f"cosmos: warning: {loaded.spec.path}: {note}\n")
+    return loaded
 
 
 def robot_kinematics(robot: Any) -> Any:
@@ -339,7 +343,7 @@ def _check(args: argparse.Namespace, stdin: TextIO, stdout: TextIO, stderr: Text
     if args.simulate:
         return _simulate(args, source, file, stdout)
     with _loading():  # (the tree and the plan of a long program: never collected, as loaded)
-        kinematics = robot_kinematics(load_robot(args))
+        kinematics = robot_kinematics(load_robot(args, stderr))
         plan = compile_source(source, file, robot=kinematics)
     stdout.write(f"{file}: no errors ({plan.size:,} steps, about "
                  f"{plan.motion_time:.1f} s of motion)\n")
@@ -418,7 +422,7 @@ def _run(args: argparse.Namespace, stdin: TextIO, stdout: TextIO, stderr: TextIO
                           "(leave --eedp out: the EEDPs are computed exactly)")
     source, file = read_program(args.program, stdin)
     with _loading():
-        robot = load_robot(args)
+        robot = load_robot(args, stderr)
     plan = compile_source(source, file, args.servo_rate, robot_kinematics(robot))
     with _loading():
         eedp_source = None  # the exact EEDPs; an approximation's module only when asked for
@@ -576,7 +580,7 @@ def _plot(args: argparse.Namespace, stdin: TextIO, stdout: TextIO, stderr: TextI
     if is_results(args.trace):
         written = plot_results(args.trace, output)
     else:
-        robot = load_robot(args)  # (the torque limits: a trace does not say which arm)
+        robot = load_robot(args, stderr)  # (the torque limits: a trace does not say which arm)
         written = plot_trace(args.trace, output) if robot is None else \
             plot_trace(args.trace, output, robot.torque_limit, robot.name)
     stdout.write(f"{written}\n")

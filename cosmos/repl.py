@@ -825,7 +825,7 @@ def run_repl(args: argparse.Namespace, stdin: TextIO, stdout: TextIO, stderr: Te
     restore: Callable[[], None] = lambda: None  # noqa: E731
     from cosmos.cli import load_robot
 
-    robot = load_robot(args)  # (a bad arm: the command's error, exit 2, before anything)
+    robot = load_robot(args, stderr)  # (a bad arm: the command's error, exit 2, before anything)
     try:
         if getattr(args, "view", False):
             from cosmos.observers.view import View, exposure_warning

@@ -176,6 +176,29 @@ def test_a_bad_robot_is_an_error_before_anything_moves(tmp_path, monkeypatch, ar
         assert status == 2 and words in err
 
 
+def test_a_urdf_whose_meshes_do_not_load_is_used_with_a_warning(tmp_path):
+    """A link's collision mesh that is not there: the arm is used (check exits 0), and the
+    command says, as a warning naming the file, what did not load and what the capsules
+    obstacles are kept from were made of instead."""
+    from test_robots import urdf
+
+    path = urdf(tmp_path)
+    path.write_text(path.read_text().replace(
+        '<link name="link1">', '<link name="link1"><collision><geometry><mesh '
+        'filename="package://nowhere/x.stl"/></geometry></collision>'))
+    program = tmp_path / "p.cos"
+    program.write_text("MOVE JOINTS (10, 10) DEG IN 0.5 S\n")
+    status, out, err = cli("check", str(program), "--robot", str(path))
+    assert status == 0 and "no errors" in out
+    lines = err.splitlines()
+    assert lines[0].startswith(f"cosmos: warning: {path}: its collision geometry could not be "
+                               "loaded (") and "nowhere/x.stl" in lines[0]
+    assert lines[1] == (f"cosmos: warning: {path}: the capsules of link1, link2 (what "
+                        "obstacles are kept from) are made from their inertias, and may not "
+                        "cover their bodies")
+    assert len(lines) == 2
+
+
 def test_a_urdf_path_with_its_tool_frame_checks(tmp_path):
     from cosmos.robot.urdf import ARMS, robots_folder
 

@@ -397,11 +397,12 @@ def test_each_link_has_a_capsule_along_it_holding_every_vertex_of_its_collision_
     """One capsule per link (the base's unprotected); its segment parallel to the line of its
     joint origins (the joint's axis where they meet), the joint origins and every collision
     vertex of the link inside it (to 0.1 mm, its radius being rounded up to it), 2-15 cm."""
-    capsules = arm.spec.capsules
+    *capsules, tool = arm.spec.capsules
     model = arm.model
-    assert len(capsules) == arm.nv + 1
+    assert len(capsules) == arm.nv + 1 and tool.name == "tool"
     assert [c.protected for c in capsules] == [False] + [True] * arm.nv
-    assert set(arm.spec.sources) == {"collision"}
+    assert arm.spec.sources == ("collision",) * (arm.nv + 1) + ("tool",)
+    assert arm.spec.notes == ()
     rng = np.random.default_rng(3)
     for q in (arm.posture("home"), rng.uniform(arm.lower, arm.upper)):
         data = model.createData()
@@ -430,8 +431,9 @@ def test_a_link_without_geometry_has_a_capsule_from_its_inertia(tmp_path):
     """The small arm has no geometry: r = sqrt(2 I_u / m) about its segment (0.01 kg m^2 and
     1 kg: 0.1414 m), from joint origin to joint origin; its base link (no mass) none."""
     robot = load(urdf(tmp_path))
-    assert robot.spec.sources == ("inertia", "inertia")
-    assert [c.name for c in robot.spec.capsules] == ["link1", "link2"]
+    assert robot.spec.sources == ("inertia", "inertia", "tool")
+    assert [c.name for c in robot.spec.capsules] == ["link1", "link2", "tool"]
+    assert robot.spec.notes == ()  # (no geometry is not geometry that failed to load)
     data = robot.model.createData()
     pin.framesForwardKinematics(robot.model, data, np.zeros(2))
     first = robot.spec.capsules[0]
@@ -440,6 +442,31 @@ def test_a_link_without_geometry_has_a_capsule_from_its_inertia(tmp_path):
         [0, 0, 0.2])
     assert data.oMf[robot.model.getFrameId(first.end)].translation == pytest.approx(
         [0, 0, 0.4])
+
+
+def test_a_loaded_arms_tool_has_a_capsule_that_follows_its_tool_offset():
+    """The UR5 with a tool 20 cm out from its flange: a ball 10 cm beside the tool's middle is
+    at 10 cm - 3 cm - the tool capsule's radius from it (the capsule runs from the flange to
+    the tool point, so the repulsion covers the tool, as the PUMA's hand capsule does); with
+    the tool back at the flange the same ball is farther from it by the 10 cm the tool spans."""
+    from cosmos.control.shapes import obstacle_row
+
+    ur5 = load("ur5")
+    home = ur5.posture("home")
+    model, data = ur5.model, ur5.model.createData()
+    pin.framesForwardKinematics(model, data, home)
+    flange = data.oMf[ur5.flange_frame]
+    centre = flange.act(np.array([0.0, 0.0, 0.1])) + 0.1 * flange.rotation[:, 0]
+    radius = ur5.spec.capsules[-1].radius
+    for offset, expected in ((0.2, 0.1), (0.0, math.hypot(0.1, 0.1))):
+        arm, controller = Simulator(ur5, q0=home), OperationalSpaceController(ur5)
+        controller.set_tool((0.0, 0.0, offset))
+        controller.obstacles.add("ball", obstacle_row("sphere", centre, radius=0.03))
+        loop = ServoLoop(controller, arm)
+        loop.tick()
+        tool = controller.capsule_names.index("tool")
+        assert controller.clearances[tool, 0] == pytest.approx(expected - 0.03 - radius,
+                                                               abs=1e-9)
 
 
 def test_the_panda_keeps_its_forearm_off_a_ball_it_passes_and_arrives():
@@ -502,14 +529,25 @@ def test_collision_primitives_bound_the_capsule_and_missing_meshes_fall_back_to_
                 'length="0.2"/></geometry></collision>')
     missing = ('<collision><geometry><mesh filename="package://nowhere/x.stl"/></geometry>'
                '</collision><visual><geometry><mesh filename="missing.dae"/></geometry></visual>')
-    for geometry, sources in ((cylinder, ("collision", "inertia")),
-                              (cylinder + missing, ("inertia", "inertia"))):
+    for geometry, sources in ((cylinder, ("collision", "inertia", "tool")),
+                              (cylinder + missing, ("inertia", "inertia", "tool"))):
         path = urdf(tmp_path)
         path.write_text(path.read_text().replace('<link name="link1">',
                                                  '<link name="link1">' + geometry))
         robot = load(path)
         assert robot.spec.sources == sources
-        first, second = robot.spec.capsules
+        first, second, tool = robot.spec.capsules
+        assert tool.radius == second.radius
+        if geometry is cylinder:
+            assert robot.spec.notes == ()
+        else:  # said: what did not load (Pinocchio's reason), and what the capsules are from
+            collision, visual, guessed = robot.spec.notes
+            assert collision.startswith("its collision geometry could not be loaded (")
+            assert "nowhere/x.stl" in collision
+            assert visual.startswith("its visual geometry could not be loaded (")
+            assert "missing.dae" in visual
+            assert guessed.startswith("the capsules of link1, link2 (what obstacles are kept "
+                                      "from) are made from their inertias")
         inertia = math.sqrt(2 * 0.01 / 1.0)
         assert first.radius == pytest.approx(0.05 if sources[0] == "collision" else inertia,
                                              abs=1e-4)

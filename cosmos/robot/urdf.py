@@ -22,9 +22,13 @@ zero, as Pinocchio's parser leaves it) and friction (zero). HOME is the arm's re
 
 **Capsules** (the links' bodies, for obstacle avoidance, the simulator's link contact and
 the PUMA-style view) are built from the model, one per link of the chain and one for the base
-link (the link no joint moves, ``protected=False`` as the PUMA's column); see :func:`_capsule`
-and docs/robots.md for the rule. Their ends are OP_FRAMEs added to the model,
-``<link>_capsule_start`` and ``<link>_capsule_end``, on the joint that moves the link.
+link (the link no joint moves, ``protected=False`` as the PUMA's column), then one named
+``tool`` from the flange to the tool point, as round as the last link's, which follows the
+program's TOOL as the PUMA's hand does; see :func:`_capsule` and docs/robots.md for the rule.
+Their ends are OP_FRAMEs added to the model, ``<link>_capsule_start`` and
+``<link>_capsule_end``, on the joint that moves the link. Meshes that cannot be loaded are
+not an error (the capsules come from the inertias instead), but the arm's ``notes`` say so,
+and the command line prints them as warnings.
 """
 
 from __future__ import annotations
@@ -91,7 +95,9 @@ class UrdfArm:
         capsules: the links' bodies (see the module's description).
         locked: the joints of the file that are locked (off the chain), by name.
         sources: for each capsule, what its radius was taken from (``collision``, ``visual``
-            or ``inertia``).
+            or ``inertia``; ``tool`` for the tool's, the last link's radius).
+        notes: what of the file could not be read, and what was done instead (a geometry
+            whose meshes did not load); the command line prints each as a warning.
     """
 
     name: str
@@ -109,6 +115,7 @@ class UrdfArm:
     capsules: tuple[Capsule, ...] = field(default=())
     locked: tuple[str, ...] = ()
     sources: tuple[str, ...] = ()
+    notes: tuple[str, ...] = ()
     dh: None = None  # (no DH table: the model is the description)
 
     @property
@@ -228,7 +235,7 @@ def read(path: Path, tool_frame: str | None = None, name: str | None = None
     model.addFrame(pin.Frame("tool", parent.parentJoint, model.getFrameId("flange"), placement,
                              pin.FrameType.OP_FRAME))
     locked_names = tuple(full.names[j] for j in locked)
-    capsules, sources = _capsules(full, model, path, locked)
+    capsules, sources, notes = _capsules(full, model, path, locked)
     n = model.nv
     lower = model.lowerPositionLimit.copy()
     upper = model.upperPositionLimit.copy()
@@ -238,7 +245,8 @@ def read(path: Path, tool_frame: str | None = None, name: str | None = None
         joints=tuple(model.names[1:]), flange=flange_name, lower=lower, upper=upper,
         torque_limit=model.effortLimit.copy(), speed_limit=model.velocityLimit.copy(),
         viscous_friction=np.zeros(n), coulomb_friction=np.zeros((n, 2)),
-        postures={"home": home}, capsules=capsules, locked=locked_names, sources=sources)
+        postures={"home": home}, capsules=capsules, locked=locked_names, sources=sources,
+        notes=notes)
     return arm, model
 
 
@@ -359,14 +367,18 @@ def mesh_dirs(path: str | os.PathLike[str]) -> list[str]:
 
 
 def geometry(full: pin.Model, path: str | os.PathLike[str], kind: pin.GeometryType,
-             locked: list[int]) -> pin.GeometryModel | None:
+             locked: list[int], reasons: list[str] | None = None) -> pin.GeometryModel | None:
     """The file's COLLISION or VISUAL geometry, reduced as the model is.
 
-    None if its meshes cannot be loaded (a file with no geometry gives an empty one).
+    None if its meshes cannot be loaded (a file with no geometry gives an empty one); then
+    why, with Pinocchio's reason, is added to ``reasons`` if given.
     """
     try:
         geom = pin.buildGeomFromUrdf(full, str(path), kind, package_dirs=mesh_dirs(path))
-    except (ValueError, RuntimeError, OSError):
+    except (ValueError, RuntimeError, OSError) as error:
+        if reasons is not None:
+            what = str(error).strip().splitlines()[0] if str(error).strip() else "no reason given"
+            reasons.append(f"its {kind.name.lower()} geometry could not be loaded ({what})")
         return None
     if locked:
         _, (geom,) = pin.buildReducedModel(full, [geom], locked, pin.neutral(full))
@@ -470,12 +482,18 @@ def _inertia_capsule(inertia: pin.Inertia, oMi: pin.SE3, a: np.ndarray, b: np.nd
 
 
 def _capsules(full: pin.Model, model: pin.Model, path: str | os.PathLike[str],
-              locked: list[int]) -> tuple[tuple[Capsule, ...], tuple[str, ...]]:
+              locked: list[int]
+              ) -> tuple[tuple[Capsule, ...], tuple[str, ...], tuple[str, ...]]:
     """The links' capsules of the reduced ``model`` (its frames for their ends are added).
 
     Each link's radius comes from its collision geometry, or its visual geometry where it has
-    no collision geometry, or its inertia where it has neither (see :func:`_capsule`).
+    no collision geometry, or its inertia where it has neither (see :func:`_capsule`); then
+    the tool's, from the flange to the tool point, as round as the last link's (it follows
+    :meth:`Robot.set_tool`, as the PUMA's hand does). Returns the capsules, what each
+    radius was taken from, and the notes of what could not be read (a geometry whose meshes
+    did not load, and the capsules that came from inertias instead).
     """
+    reasons: list[str] = []
     data = model.createData()
     q = np.clip(pin.neutral(model), model.lowerPositionLimit, model.upperPositionLimit)
     pin.framesForwardKinematics(model, data, q)
@@ -487,7 +505,7 @@ def _capsules(full: pin.Model, model: pin.Model, path: str | os.PathLike[str],
 
         Each is loaded when a link needs it (the visual meshes take a second).
         """
-        geom = geometry(full, path, kinds[which][1], locked)
+        geom = geometry(full, path, kinds[which][1], locked, reasons)
         if geom is None:
             return None, []
         return geom, [data.oMi[o.parentJoint] * o.placement for o in geom.geometryObjects]
@@ -525,7 +543,16 @@ def _capsules(full: pin.Model, model: pin.Model, path: str | os.PathLike[str],
         radius = math.ceil(radius * 1e4) / 1e4  # [m], to 0.1 mm, up
         capsules.append(Capsule(link, names[0], names[1], radius, joint > 0))
         sources.append(source)
-    return tuple(capsules), tuple(sources)
+    if capsules and capsules[-1].protected:
+        capsules.append(Capsule("tool", "flange", "tool", capsules[-1].radius, True))
+        sources.append("tool")
+    notes = reasons
+    if reasons:
+        guessed = [c.name for c, s in zip(capsules, sources, strict=True) if s == "inertia"]
+        if guessed:
+            notes = [*reasons, f"the capsules of {', '.join(guessed)} (what obstacles are "
+                     "kept from) are made from their inertias, and may not cover their bodies"]
+    return tuple(capsules), tuple(sources), tuple(notes)
 
 
 def _axis(model: pin.Model, joint: int, oMi: pin.SE3) -> np.ndarray:
