@@ -90,8 +90,10 @@ def main(argv: list[str] | None = None) -> int:
           f"parse + compile take {best / alone:.2f} x its time")
 
     # The same on the example programs as they are written (comments, blank lines, long
-    # statements), each parsed and compiled as its own program.
-    examples = [path.read_text() for path in sorted(SMALL.parent.glob("*.cos"))]
+    # statements), each parsed and compiled as its own program: the PUMA's (a program for
+    # another arm says so, "--robot ARM", in its comments, and is compiled for that arm).
+    examples = [text for text in (path.read_text() for path in sorted(SMALL.parent.glob("*.cos")))
+                if "--robot" not in text]
     example_lines = sum(text.count("\n") for text in examples)
     ours = median_us(lambda: [parse_and_compile(text) for text in examples], repeats=repeats,
                      batch=1)

@@ -15,13 +15,17 @@ version for them at every call: here about 0.05 us an argument, 0.8 us of the se
 14-argument kernel. Where a kernel is called every tick with arguments that keep their types
 (the servo loop's own arrays), the loop takes the compiled version once, with
 :func:`specialised`, and calls it directly.
+
+The first run after an install (or after a change to a kernel's module) compiles the kernels
+it uses, about a minute of silence for the largest; :func:`announce_compiling` says so on a
+terminal, so that it is not taken for a hang.
 """
 
 from __future__ import annotations
 
 import sys
 from collections.abc import Callable
-from typing import Any
+from typing import Any, TextIO
 
 import numba
 
@@ -56,3 +60,40 @@ def specialised(kernel: Any, *args: Any) -> Callable[..., Any]:
     if compile_for is None:  # (numba's JIT disabled: the kernel is the Python function)
         return kernel  # type: ignore[no-any-return]
     return compile_for(tuple(numba.typeof(a) for a in args))  # type: ignore[no-any-return]
+
+
+#: What a terminal is told when numba starts compiling (:func:`announce_compiling`).
+COMPILING = ("cosmos: compiling the servo's kernels for this machine (numba; the first run "
+             "after an install takes about a minute, later runs load them from its cache)")
+
+
+class _Announcer(numba.core.event.Listener):  # type: ignore[misc]
+    """Writes :data:`COMPILING` on its stream at the first compilation it hears of."""
+
+    def __init__(self, stream: TextIO) -> None:
+        self.stream = stream
+        self.said = False
+
+    def on_start(self, event: Any) -> None:
+        if not self.said:
+            self.said = True
+            self.stream.write(f"\r\x1b[K{COMPILING}\n")  # (a progress line's place cleared)
+            self.stream.flush()
+
+    def on_end(self, event: Any) -> None:
+        pass
+
+
+def announce_compiling(stream: TextIO) -> Callable[[], None]:
+    """Say on ``stream``, if it is a terminal, once, when numba starts compiling a kernel.
+
+    A kernel loaded from numba's cache is not compiled, and says nothing. Returns the function
+    that stops listening (call it when the command ends).
+    """
+    if not getattr(stream, "isatty", lambda: False)():
+        return lambda: None
+    from numba.core import event
+
+    listener = _Announcer(stream)
+    event.register("numba:compile", listener)
+    return lambda: event.unregister("numba:compile", listener)

@@ -16,7 +16,7 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -606,6 +606,12 @@ def main(argv: Sequence[str] | None = None, *, stdin: TextIO | None = None,
         os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     handler = {"run": _run, "check": _check, "repl": _repl, "plot": _plot,
                "eedp": _eedp, "sweep": _sweep}[args.command]
+    stop_announcing: Callable[[], None] = lambda: None  # noqa: E731
+    if (args.command in ("run", "repl", "eedp") or getattr(args, "simulate", False)) \
+            and getattr(stderr, "isatty", lambda: False)():
+        from cosmos._compiled import announce_compiling  # (numba: these commands load it)
+
+        stop_announcing = announce_compiling(stderr)  # (a first run's minute is no hang)
     try:
         return handler(args, stdin, stdout, stderr)
     except ProgramErrors as errors:
@@ -620,6 +626,8 @@ def main(argv: Sequence[str] | None = None, *, stdin: TextIO | None = None,
     except CosmosError as error:
         stderr.write(f"cosmos: error: {error}\n")
         return BAD_PROGRAM
+    finally:
+        stop_announcing()
 
 
 def entry() -> None:

@@ -200,3 +200,42 @@ def test_check_loads_no_numpy_and_the_program_still_runs(tmp_path: Path, program
         ran, output, _, _ = probe(tmp_path, program, [])
         assert ran == 0
         assert output == "(0.5000, 0.1000, 0.4000) RPY (180.0000, 0.0000, 180.0000) 30\n"
+
+
+class _Terminal(io.StringIO):
+    """A stream that says it is a terminal."""
+
+    def isatty(self) -> bool:
+        return True
+
+
+def test_a_terminal_is_told_once_when_numba_starts_compiling() -> None:
+    """A compilation (a kernel numba's cache does not hold: a new function here) says
+    COMPILING on a terminal, once; after the listener is stopped, and on a stream that is
+    not a terminal, nothing is said."""
+    import numba
+
+    from cosmos._compiled import COMPILING, announce_compiling
+
+    def kernel(offset: float):
+        @numba.njit
+        def add(x):
+            return x + offset
+        return add
+
+    terminal = _Terminal()
+    stop = announce_compiling(terminal)
+    try:
+        assert kernel(1.0)(1.0) == 2.0 and kernel(2.0)(1.0) == 3.0  # (two compilations)
+    finally:
+        stop()
+    assert terminal.getvalue() == f"\r\x1b[K{COMPILING}\n"
+    assert kernel(3.0)(1.0) == 4.0  # (stopped: not heard)
+    assert terminal.getvalue().count(COMPILING) == 1
+    plain = io.StringIO()
+    stop = announce_compiling(plain)
+    try:
+        assert kernel(4.0)(1.0) == 5.0
+    finally:
+        stop()
+    assert plain.getvalue() == ""
