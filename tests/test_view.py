@@ -660,3 +660,56 @@ def test_the_panda_is_drawn_with_its_own_meshes_where_pinocchio_places_them(tmp_
         geometry = objects[f"/meshcat/arm/{obj.name}"]["geometries"][0]
         assert geometry["type"] == "_meshfile" and geometry["format"] == "dae"
         assert geometry["data"] == Path(obj.meshPath).read_text()
+
+
+def test_a_recording_of_the_panda_shows_its_meshes_where_pinocchio_places_them_in_chromium(
+        browser, tmp_path: Path) -> None:
+    """`cosmos run --robot panda --record` (the real command line), replayed in chromium: the
+    page loads each of the 11 meshes (links, hand, fingers) without an error, and at the
+    recording's end each stands where Pinocchio places that geometry at the trace's last
+    angles (to 1e-5, the page's float32), and the canvas shows the arm."""
+    import pinocchio as pin
+
+    from cosmos.observers.trace import read_trace
+    from cosmos.robot import load
+    from cosmos.robot.urdf import visual_geometry
+
+    program = tmp_path / "p.cos"
+    program.write_text("MOVE JOINTS (20, -20, 10, -130, 10, 100, 30) DEG IN 1 S\n")
+    out, trace = tmp_path / "panda.html", tmp_path / "panda.csv"
+    run = subprocess.run([sys.executable, "-m", "cosmos", "run", str(program), "--robot",
+                          "panda", "--record", str(out), "--trace", str(trace)], cwd=tmp_path,
+                         capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    panda = load("panda")
+    columns = read_trace(trace)
+    q = np.array([columns[f"q{i + 1}"][-1] for i in range(7)])
+    visual = visual_geometry(panda.spec)
+    data, placements = panda.model.createData(), pin.GeometryData(visual)
+    pin.forwardKinematics(panda.model, data, q)
+    pin.updateGeometryPlacements(panda.model, data, visual, placements)
+
+    page = browser.new_page(viewport={"width": 960, "height": 640})
+    errors: list[str] = []
+    page.on("pageerror", lambda error: errors.append(str(error)))
+    page.goto(out.as_uri())
+    names = [obj.name for obj in visual.geometryObjects]
+    page.wait_for_function(  # (meshcat parses each mesh file's data as it is set)
+        "(names) => typeof viewer !== 'undefined' && names.every(name => viewer.scene_tree"
+        ".children['meshcat']?.children['arm']?.children[name]?.object.children.length > 0)",
+        arg=names, timeout=60_000)
+    duration = page.evaluate("() => { viewer.animator.pause(); return viewer.animator.duration; }")
+    page.evaluate("(t) => viewer.animator.seek(t)", duration)
+    drawn(page)
+    assert len(names) == 11
+    for name, oMg in zip(names, placements.oMg, strict=True):
+        shown = base_frame(page.evaluate(MATRIX_JS, f"arm/{name}"))
+        assert np.abs(shown - oMg.homogeneous).max() < 1e-5, name
+    png = canvas_png(page)
+    (tmp_path / "panda.png").write_bytes(png)
+    pixels = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
+    r, g, b = pixels[..., 0], pixels[..., 1], pixels[..., 2]
+    light = (abs(r - g) < 20) & (abs(g - b) < 30) & (r > 150)  # the Panda's white, lit
+    assert light.mean() > 0.01, f"the arm is not visible: {light.mean():.2%} light pixels"
+    assert not errors
+    page.close()
