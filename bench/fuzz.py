@@ -84,6 +84,22 @@ def tally(name: str, strategy: st.SearchStrategy, attempt: Callable[[object], st
     return counts
 
 
+#: Programs that between them use every kernel a fuzzed run may (run once before the tally).
+WARMING = ("tour", "orient_free", "press_push", "avoid_cylinder", "moving_obstacle",
+           "comply_plane", "comply_circle")
+
+
+def _warm() -> None:
+    """Compile (or load from numba's cache) the kernels before any input is timed.
+
+    On a new install the first run of a kernel compiles it, a minute or more: under the
+    alarm that would count as a hang, and interrupt numba mid-compilation.
+    """
+    programs = TESTS.parent / "programs"
+    for name in WARMING:
+        main(["run", str(programs / f"{name}.cos")], stdout=io.StringIO(), stderr=io.StringIO())
+
+
 def _status(status: int, err: str) -> str:
     if "Traceback" in err or "Warning" in err:
         return "traceback"
@@ -95,6 +111,7 @@ def main_bench(argv: list[str] | None = None) -> int:
     parser.add_argument("--examples", type=int, default=400, help="inputs per part")
     args = parser.parse_args(argv)
     n = args.examples
+    _warm()
     signal.signal(signal.SIGALRM, _alarm)
     folder = Path(tempfile.mkdtemp())
 
