@@ -185,14 +185,73 @@ def test_a_small_urdf_loads_with_its_last_link_as_the_flange(tmp_path):
     assert np.all(robot.posture("home") == 0.0)
     assert list(robot.torque_limit) == [50.0, 50.0] and list(robot.upper) == [2.0, 2.0]
     assert robot.tool_placement(np.zeros(2)).translation == pytest.approx([0, 0, 0.4])
-    by_name = load(urdf(tmp_path), tool_frame="link1")  # joint 2, beyond it, is locked
-    assert by_name.nv == 1 and by_name.spec.joints == ("j1",)
-    assert by_name.tool_placement(np.zeros(1)).translation == pytest.approx([0, 0, 0.2])
+    three = urdf(tmp_path, kinds=("revolute",) * 3, masses=(1.0,) * 3, name="three.urdf")
+    by_name = load(three, tool_frame="link2")  # joint 3, beyond it, is locked
+    assert by_name.nv == 2 and by_name.spec.joints == ("j1", "j2")
+    assert by_name.tool_placement(np.zeros(2)).translation == pytest.approx([0, 0, 0.4])
+    with pytest.raises(RobotFileError, match="its chain has one joint, 'j1': COSMOS drives "
+                       "arms of two joints or more"):
+        load(urdf(tmp_path), tool_frame="link1")  # (Pinocchio's J of one joint is a vector)
+
+
+def test_a_continuous_joint_is_taken_as_revolute_within_a_turn_either_way(tmp_path):
+    """A continuous joint (no range in the file; Pinocchio would store its angle as a cosine
+    and a sine) loads as a revolute joint of range +-2 pi, one coordinate for one speed, with
+    the file's effort and velocity limits, and the arm's notes say so; the other joint keeps
+    its own range."""
+    path = urdf(tmp_path, kinds=("continuous", "revolute"),
+                limit='<limit lower="-2" upper="2" effort="50" velocity="2"/>')
+    path.write_text(path.read_text().replace(
+        '<limit lower="-2" upper="2" effort="50" velocity="2"/>',
+        '<limit effort="40" velocity="3"/>', 1))
+    robot = load(path)
+    assert robot.model.nq == robot.model.nv == 2
+    assert list(robot.lower) == [-2 * math.pi, -2.0] and list(robot.upper) == [2 * math.pi, 2.0]
+    assert list(robot.torque_limit) == [40.0, 50.0] and list(robot.speed_limit) == [3.0, 2.0]
+    assert robot.spec.notes == ("its continuous joint 'j1' taken as revolute within +-360 deg "
+                                "(a full turn either way from the zero)",)
+    q = np.array([3 * math.pi / 2, 0.0])  # three quarters of a turn: the tool where -90 deg puts it
+    assert robot.tool_placement(q).translation == pytest.approx(
+        robot.tool_placement(np.array([-math.pi / 2, 0.0])).translation, abs=1e-12)
+
+
+def test_a_mesh_given_by_a_path_beside_the_file_is_found(tmp_path):
+    """``meshes/x.stl`` relative to the URDF's own folder (Pinocchio looks for a relative
+    path only in the folders it is given): the link's capsule comes from its vertices."""
+    import shutil
+
+    from cosmos.robot.urdf import ARMS, robots_folder
+
+    ur5 = robots_folder() / ARMS["ur5"][0]
+    stl = next(p for p in ur5.parents[1].rglob("*.stl"))
+    (tmp_path / "meshes").mkdir()
+    shutil.copy(stl, tmp_path / "meshes" / "x.stl")
+    path = urdf(tmp_path)
+    path.write_text(path.read_text().replace(
+        '<link name="link1">', '<link name="link1"><collision><geometry><mesh '
+        'filename="meshes/x.stl"/></geometry></collision>'))
+    robot = load(path)
+    assert robot.spec.sources == ("collision", "inertia", "tool")
+    assert robot.spec.notes == ()
+
+
+def test_a_simulator_of_an_arm_whose_tool_cannot_move_at_home_sizes_its_dampers(tmp_path):
+    """The small arm with both joints about z, the line of its links: its tool lies on both
+    axes and cannot move, it has no effective mass, and the surfaces' dampers are sized for
+    the arm's whole mass, without a division by zero."""
+    import warnings
+
+    path = urdf(tmp_path)
+    path.write_text(path.read_text().replace('<axis xyz="0 1 0"/>', '<axis xyz="0 0 1"/>'))
+    robot = load(path)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        arm = Simulator(robot)
+    assert arm.contact_mass == pytest.approx(sum(i.mass for i in robot.model.inertias))
 
 
 @pytest.mark.parametrize(("change", "words"), [
     (dict(kinds=("revolute", "prismatic")), "joint 'j2' is prismatic"),
-    (dict(kinds=("continuous", "revolute")), "joint 'j1' is continuous"),
     (dict(masses=(1.0, 0.0)), "the link moved by joint 'j2' has no mass"),
     (dict(limit=""), "Joint [j1] is of type REVOLUTE but it does not specify limits"),
     (dict(limit='<limit lower="-2" upper="2" effort="0" velocity="2"/>'), "no effort limit"),

@@ -11,10 +11,11 @@ Then the arm is the chain of joints from the base to the *flange*: the frame nam
 default the last frame of the file's last joint). Joints off that chain (a gripper's
 fingers) are locked where the model's neutral configuration puts them
 (``pinocchio.buildReducedModel``), so that their links' masses ride with the link they hang
-from. Every joint of the chain must be revolute (a prismatic or a continuous joint, whose
-angle Pinocchio stores as a cosine and a sine, is refused), have a positive effort and
-velocity limit and a range, and carry a body with mass: a file that breaks one of these is
-refused with a :class:`cosmos.errors.CosmosError` naming the joint and what is missing.
+from. Every joint of the chain must be revolute (a prismatic joint is refused; a continuous
+joint, whose angle Pinocchio would store as a cosine and a sine, is taken as revolute within
++-360 deg, and the arm's ``notes`` say so), have a positive effort and velocity limit and a
+range, and carry a body with mass: a file that breaks one of these is refused with a
+:class:`cosmos.errors.CosmosError` naming the joint and what is missing.
 
 **What a URDF does not give**: rotor inertias (URDF has no field for them: the armature is
 zero, as Pinocchio's parser leaves it) and friction (zero). HOME is the arm's rest posture,
@@ -209,13 +210,16 @@ def read(path: Path, tool_frame: str | None = None, name: str | None = None
     if size > MAX_FILE_BYTES:
         raise RobotFileError(path, f"it is {size / 2**20:.0f} MB, more than a URDF of an arm "
                              f"needs ({MAX_FILE_BYTES / 2**20:.0f} MB at most)")
-    full = _parse(path)
+    full, read_notes = _parse(path)
     if full.njoints <= 1:
         raise RobotFileError(path, "it has no joints (a robot of one fixed link)")
     flange = _flange_frame(full, tool_frame, path)
     chain = _chain(full, full.frames[flange].parentJoint)
     if not chain:
         raise RobotFileError(path, f"no joint moves the frame '{full.frames[flange].name}'")
+    if len(chain) < 2:
+        raise RobotFileError(path, f"its chain has one joint, '{full.names[chain[0]]}': COSMOS "
+                             "drives arms of two joints or more")
     if len(chain) > MAX_JOINTS:
         raise RobotFileError(path, f"its chain has {len(chain)} joints, more than "
                              f"{MAX_JOINTS}")
@@ -246,12 +250,12 @@ def read(path: Path, tool_frame: str | None = None, name: str | None = None
         torque_limit=model.effortLimit.copy(), speed_limit=model.velocityLimit.copy(),
         viscous_friction=np.zeros(n), coulomb_friction=np.zeros((n, 2)),
         postures={"home": home}, capsules=capsules, locked=locked_names, sources=sources,
-        notes=notes)
+        notes=read_notes + notes)
     return arm, model
 
 
-def _parse(path: Path) -> pin.Model:
-    """Pinocchio's model of the file; its parser's own reason when it refuses the file.
+def _parse(path: Path) -> tuple[pin.Model, tuple[str, ...]]:
+    """Pinocchio's model of the file (:func:`_bounded`) and its notes, or its parser's reason.
 
     The URDF parser (urdfdom) writes why it refuses a file to the process's standard error,
     not into the exception: that stream is caught while it parses, and its first error is
@@ -260,12 +264,14 @@ def _parse(path: Path) -> pin.Model:
     import sys
     import tempfile
 
+    text, notes = _bounded(path)
     sys.stderr.flush()
     with tempfile.TemporaryFile() as caught:
         saved = os.dup(2)
         os.dup2(caught.fileno(), 2)
         try:
-            model = pin.buildModelFromUrdf(str(path))
+            model = pin.buildModelFromUrdf(str(path)) if text is None else \
+                pin.buildModelFromXML(text)
             failure = None
         except (ValueError, RuntimeError) as exc:
             model, failure = None, exc
@@ -279,7 +285,43 @@ def _parse(path: Path) -> pin.Model:
                    if "Error:" in line]
         reason = reasons[0] if reasons else str(failure).strip().splitlines()[-1]
         raise RobotFileError(path, f"it is not a valid URDF description: {reason}")
-    return model
+    return model, notes
+
+
+#: The range a continuous joint is given [rad]: a full turn either way from its zero.
+CONTINUOUS_RANGE = 2.0 * math.pi
+
+
+def _bounded(path: Path) -> tuple[str | None, tuple[str, ...]]:
+    """The file's text with each continuous joint made revolute over +-:data:`CONTINUOUS_RANGE`.
+
+    None (the file is read as it is) when it has no continuous joint, or is not XML (its
+    parser then says why). Pinocchio stores a continuous joint's angle as a cosine and a sine
+    (two coordinates for one speed), which the rest of COSMOS, one angle a joint, does not
+    take; a real joint turns so far at most between its cable's stops, and the range keeps the
+    joint-limit potential and the checks working. The notes say which joints were so taken.
+    """
+    import xml.etree.ElementTree as ET
+
+    try:
+        root = ET.fromstring(path.read_bytes())
+    except (ET.ParseError, ValueError):
+        return None, ()
+    joints = [j for j in root.iter("joint") if j.get("type") == "continuous"]
+    if not joints:
+        return None, ()
+    for joint in joints:
+        joint.set("type", "revolute")
+        limit = joint.find("limit")
+        if limit is None:
+            limit = ET.SubElement(joint, "limit")
+        limit.set("lower", repr(-CONTINUOUS_RANGE))
+        limit.set("upper", repr(CONTINUOUS_RANGE))
+    names = ", ".join(f"'{j.get('name')}'" for j in joints)
+    which = "joint" if len(joints) == 1 else "joints"
+    note = (f"its continuous {which} {names} taken as revolute within +-360 deg (a full turn "
+            "either way from the zero)")
+    return ET.tostring(root, encoding="unicode"), (note,)
 
 
 def _flange_frame(model: pin.Model, name: str | None, path: Path) -> int:
@@ -355,15 +397,17 @@ _SHORT = 0.01  # a link whose joint origins are closer than this [m] lies along 
 def mesh_dirs(path: str | os.PathLike[str]) -> list[str]:
     """Where a file's ``package://`` meshes are looked for.
 
-    Example-robot-data's share folder, then the folders two and three levels above the file
-    (``PKG/urdf/arm.urdf`` gives the folder that holds ``PKG``).
+    Example-robot-data's share folder, then the file's own folder (a relative path such as
+    ``meshes/link1.stl``, which Pinocchio looks for in these folders only), then the folders
+    two and three levels above the file (``PKG/urdf/arm.urdf`` gives the folder that holds
+    ``PKG``).
     """
     here = Path(path).resolve().parent
     try:
         dirs = package_dirs()
     except CosmosError:
         dirs = []
-    return dirs + [str(here.parent), str(here.parent.parent)]
+    return dirs + [str(here), str(here.parent), str(here.parent.parent)]
 
 
 def geometry(full: pin.Model, path: str | os.PathLike[str], kind: pin.GeometryType,
@@ -584,5 +628,5 @@ def visual_geometry(arm: UrdfArm) -> pin.GeometryModel | None:
 
 @functools.cache
 def _visual(path: str, locked: tuple[str, ...]) -> pin.GeometryModel | None:
-    full = pin.buildModelFromUrdf(path)
+    full, _ = _parse(Path(path))
     return geometry(full, path, pin.GeometryType.VISUAL, [full.getJointId(n) for n in locked])

@@ -368,7 +368,10 @@ class Simulator:
     def _lightest_mass(self) -> float:
         r""":math:`m_{ref}` [kg]: the tool point's lightest effective mass at ``home``.
 
-        The smallest eigenvalue of :math:`\Lambda_p = (J_p A^{-1} J_p^T)^{-1}` there.
+        The smallest eigenvalue of :math:`\Lambda_p = (J_p A^{-1} J_p^T)^{-1}` there; the arm's
+        whole mass if the tool point cannot move at ``home`` (a small arm whose tool lies on
+        every joint's axis there: it has no effective mass to take, and the dampers are
+        sized for the heaviest it could be).
         """
         model = self.model
         data = model.createData()
@@ -377,7 +380,10 @@ class Simulator:
         A = pin.crba(model, data, q)
         A = np.triu(A) + np.triu(A, 1).T
         inverse = J @ np.linalg.solve(A, J.T)
-        return float(1.0 / np.linalg.eigvalsh(inverse)[-1])
+        largest = float(np.linalg.eigvalsh(inverse)[-1])
+        if not largest > 1e-12:
+            return float(sum(inertia.mass for inertia in model.inertias))
+        return 1.0 / largest
 
     def _arguments(self) -> tuple[Any, ...]:
         """The contact kernel's arguments (built again for a new surface)."""
