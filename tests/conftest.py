@@ -98,32 +98,21 @@ PROGRAMS = Path(__file__).resolve().parents[1] / "programs"
 
 
 def _warming_lanes(folder: str) -> list[list[list[str]]]:
-    """Commands that between them compile every kernel the suite uses, in two lanes.
-
-    Each kernel is compiled once: the first lane compiles the six-joint ticks (tour.cos the
-    pose's, orient_free.cos the position's) while the second compiles the Panda's (about
-    50 s each here), and what needs a six-joint tick besides its own kernels (the
-    approximations, whose runs fall back on the exact tick outside their domain; the
-    contact, obstacle and compliance examples; the UR5, a six-joint arm) comes after the
-    tick it needs is in the cache. (Three lanes in any order compiled the pose's tick up to
-    three times over, side by side on two processors: 250 s, against about 160.)
-    """
+    """Commands that between them compile every kernel the suite uses, in three lanes."""
     cosmos = [sys.executable, "-m", "cosmos"]
+    poly = os.path.join(folder, "poly.npz")
 
     def run(program: str, *options: str) -> list[str]:
         return [*cosmos, "run", str(PROGRAMS / program), *options]
 
-    def fit(name: str) -> list[str]:  # (a coarse fit, one a lane: only its kernels matter)
-        return [*cosmos, "eedp", "fit", "poly", "--order", "1", "--gravity-order", "1",
-                "--nodes", "2", "-o", os.path.join(folder, name)]
-
-    on = ("--eedp", "poly", "--eedp-file")
     return [
-        [run("tour.cos"), run("orient_free.cos"), fit("a.npz"),
-         run("eedp_tour.cos", *on, os.path.join(folder, "a.npz"))],
-        [run("panda_tour.cos", "--robot", "panda"), run("press_push.cos"),
-         run("avoid_cylinder.cos"), run("comply_plane.cos"), run("ur5_tour.cos", "--robot", "ur5"),
-         fit("b.npz"), run("orient_free.cos", *on, os.path.join(folder, "b.npz"))],
+        [[*cosmos, "eedp", "fit", "poly", "--order", "1", "--gravity-order", "1", "--nodes",
+          "2", "-o", poly],  # (a coarse fit: only its kernels matter here)
+         run("eedp_tour.cos", "--eedp", "poly", "--eedp-file", poly),
+         run("orient_free.cos", "--eedp", "poly", "--eedp-file", poly)],
+        [run("tour.cos"), run("orient_free.cos"), run("press_push.cos"),
+         run("avoid_cylinder.cos"), run("comply_plane.cos")],
+        [run("panda_tour.cos", "--robot", "panda"), run("ur5_tour.cos", "--robot", "ur5")],
     ]
 
 
@@ -132,7 +121,7 @@ def pytest_sessionstart(session: pytest.Session) -> None:
 
     On a new install numba compiles each kernel the first time it is called (several minutes
     in all, the servo ticks being large functions), and each worker that calls it first
-    compiles it again. Run here once, in two lanes side by side (a program each, their outcome
+    compiles it again. Run here once, in lanes side by side (a program each, their outcome
     not looked at: the tests judge the programs), the workers then load every kernel from the
     cache. With the cache already warm this takes the programs' own few seconds.
     """
