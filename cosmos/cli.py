@@ -341,7 +341,7 @@ def _check(args: argparse.Namespace, stdin: TextIO, stdout: TextIO, stderr: Text
     robot_choice(args)
     source, file = read_program(args.program, stdin)
     if args.simulate:
-        return _simulate(args, source, file, stdout)
+        return _simulate(args, source, file, stdout, stderr)
     with _loading():  # (the tree and the plan of a long program: never collected, as loaded)
         kinematics = robot_kinematics(load_robot(args, stderr))
         plan = compile_source(source, file, robot=kinematics)
@@ -350,7 +350,8 @@ def _check(args: argparse.Namespace, stdin: TextIO, stdout: TextIO, stderr: Text
     return OK
 
 
-def _simulate(args: argparse.Namespace, source: str, file: str, stdout: TextIO) -> int:
+def _simulate(args: argparse.Namespace, source: str, file: str, stdout: TextIO,
+              stderr: TextIO) -> int:
     """Check with --simulate: the program's margins per line, as a table or JSON, and a verdict.
 
     A compile error is reported as a plain check reports it (exit 2), before anything loads.
@@ -360,8 +361,9 @@ def _simulate(args: argparse.Namespace, source: str, file: str, stdout: TextIO) 
     with _loading():
         from cosmos.lang.compiler import compile_source
 
-        robot = load_robot(args)
+        robot = load_robot(args, stderr)
         plan = compile_source(source, file, args.servo_rate, robot_kinematics(robot))
+        announce_compiling(stderr)
         from cosmos.verify import Thresholds, Verifier, render
 
         names = [option[2:].replace("-", "_") for option, _, _ in _THRESHOLDS]
@@ -424,6 +426,7 @@ def _run(args: argparse.Namespace, stdin: TextIO, stdout: TextIO, stderr: TextIO
     with _loading():
         robot = load_robot(args, stderr)
     plan = compile_source(source, file, args.servo_rate, robot_kinematics(robot))
+    announce_compiling(stderr)
     with _loading():
         eedp_source = None  # the exact EEDPs; an approximation's module only when asked for
         if args.eedp != "exact" or args.eedp_file:  # (load_source refuses a file for exact)
@@ -606,12 +609,6 @@ def main(argv: Sequence[str] | None = None, *, stdin: TextIO | None = None,
         os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     handler = {"run": _run, "check": _check, "repl": _repl, "plot": _plot,
                "eedp": _eedp, "sweep": _sweep}[args.command]
-    stop_announcing: Callable[[], None] = lambda: None  # noqa: E731
-    if (args.command in ("run", "repl", "eedp") or getattr(args, "simulate", False)) \
-            and getattr(stderr, "isatty", lambda: False)():
-        from cosmos._compiled import announce_compiling  # (numba: these commands load it)
-
-        stop_announcing = announce_compiling(stderr)  # (a first run's minute is no hang)
     try:
         return handler(args, stdin, stdout, stderr)
     except ProgramErrors as errors:
@@ -627,7 +624,24 @@ def main(argv: Sequence[str] | None = None, *, stdin: TextIO | None = None,
         stderr.write(f"cosmos: error: {error}\n")
         return BAD_PROGRAM
     finally:
-        stop_announcing()
+        while _ANNOUNCING:
+            _ANNOUNCING.pop()()
+
+
+#: What stops each listener :func:`announce_compiling` started (the command's end calls it).
+_ANNOUNCING: list[Callable[[], None]] = []
+
+
+def announce_compiling(stderr: TextIO) -> None:
+    """From here on, say on ``stderr`` if it is a terminal when numba starts compiling.
+
+    Called where a command is about to load the servo's kernels, its program compiled (a
+    program with a mistake is told so without numba being loaded): a first run's minute of
+    compiling is then not taken for a hang (:func:`cosmos._compiled.announce_compiling`).
+    """
+    from cosmos._compiled import announce_compiling as listen
+
+    _ANNOUNCING.append(listen(stderr))
 
 
 def entry() -> None:

@@ -823,7 +823,7 @@ def run_repl(args: argparse.Namespace, stdin: TextIO, stdout: TextIO, stderr: Te
     observers: list[Any] = []
     view = session = None
     restore: Callable[[], None] = lambda: None  # noqa: E731
-    from cosmos.cli import load_robot
+    from cosmos.cli import announce_compiling, load_robot
 
     robot = load_robot(args, stderr)  # (a bad arm: the command's error, exit 2, before anything)
     try:
@@ -840,6 +840,7 @@ def run_repl(args: argparse.Namespace, stdin: TextIO, stdout: TextIO, stderr: Te
                     stderr.write(warning + "\n")
                 stderr.flush()
             observers.append(view)
+        announce_compiling(stderr)  # (the session's loop loads the kernels)
         session = Session(args.servo_rate, stdout=stdout, stderr=stderr, observers=observers,
                           robot=robot)
         session.scripted = not (_terminal(stdin) and _terminal(stdout))

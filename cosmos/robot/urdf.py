@@ -590,13 +590,11 @@ def _capsules(full: pin.Model, model: pin.Model, path: str | os.PathLike[str],
     if capsules and capsules[-1].protected:
         capsules.append(Capsule("tool", "flange", "tool", capsules[-1].radius, True))
         sources.append("tool")
-    notes = reasons
-    if reasons:
-        guessed = [c.name for c, s in zip(capsules, sources, strict=True) if s == "inertia"]
-        if guessed:
-            notes = [*reasons, f"the capsules of {', '.join(guessed)} (what obstacles are "
-                     "kept from) are made from their inertias, and may not cover their bodies"]
-    return tuple(capsules), tuple(sources), tuple(notes)
+    guessed = [c.name for c, s in zip(capsules, sources, strict=True) if s == "inertia"]
+    if reasons and guessed:
+        reasons.append(f"the capsules of {', '.join(guessed)} (what obstacles are kept from) "
+                       "are made from their inertias, and may not cover their bodies")
+    return tuple(capsules), tuple(sources), tuple(reasons)
 
 
 def _axis(model: pin.Model, joint: int, oMi: pin.SE3) -> np.ndarray:
