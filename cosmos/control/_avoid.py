@@ -79,8 +79,14 @@ SEARCH = 18
 _GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@numba.njit(cache=True, nogil=True)
 def _at(row, a, b, s, point, normal):
+    """The distance (:func:`geometry.distance`) of the point ``a + s (b - a)``, into ``point``.
+
+    Called, not inlined: its twelve call sites in the searches and the closed forms would
+    each hold a copy of the five shapes' distance, about 40 s more to compile the contact's
+    and the obstacles' kernels (their ticks measured the same either way).
+    """
     for k in range(3):
         point[k] = a[k] + s * (b[k] - a[k])
     return geometry.distance(row, point, normal)

@@ -951,7 +951,7 @@ def _packed(joint_jacobians, joint_jacobians_dot, support, A, b_minus_g, g_hold,
     return law_tick(A, b_minus_g, g_hold, position, R, q, dq, sp, m, given, buffer, n)
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@numba.njit(cache=True, nogil=True)
 def law_tick(A, b_minus_g, g_hold, position, R, q, dq, sp, m, given, buffer, n):
     """The tick of :func:`_packed` after the tool's J and h (in the buffer): EEDPs, law, limits.
 
@@ -959,6 +959,14 @@ def law_tick(A, b_minus_g, g_hold, position, R, q, dq, sp, m, given, buffer, n):
     limits' potential, the rate and torque limits and the compliance's watch, as
     :func:`_packed` says. The approximated tick (:mod:`cosmos.control.approximation`) ends with
     it too, on the joint-space model its EEDPs imply.
+
+    A compiled function of its own, called, not inlined: numba compiles it for the types of
+    its arguments, and the six-joint ticks pass ``m`` and ``n`` as constants, so it is
+    compiled for ``Literal[int](6)`` (and 3): its loops' bounds are constants as they were
+    inlined. The exact and the approximated ticks of one task size then share one compiled
+    law (numba's cache keeps it), where inlined each of the five kernels held its own copy,
+    30-65 s of compiling each (numba's inlining copies the inlined code's IR block by block),
+    for 2-4 % more on a tick (the call).
     """
     (Lam, Jbar, mu, p, state, tau, posture, posture_kp, gains, scale, params, constraint,
      limits, J, h, drives, law_work, work, u0, g0, qdd, part, press) = _views(buffer, n)
@@ -1063,9 +1071,9 @@ def tick_kernel(n: int, m: int) -> Any:
     """The compiled tick (:func:`packed_tick`'s arguments) for ``n`` joints and ``m`` coordinates.
 
     For six joints (the PUMA) a kernel with the joint count and the task size as constants, so
-    that the compiler knows every loop's bound (about 25 % faster); each is a separate kernel,
-    compiled (or loaded from numba's cache) when first used, since one kernel holding every
-    case took a minute to compile.
+    that the compiler knows every loop's bound (about 25 % faster): they reach the law
+    (:func:`law_tick`, compiled for them) as literal types. Each is a separate kernel, compiled
+    (or loaded from numba's cache) when first used.
     """
     if n == 6:
         return _pose_tick6 if m == 6 else _position_tick6
