@@ -17,8 +17,8 @@ version for them at every call: here about 0.05 us an argument, 0.8 us of the se
 :func:`specialised`, and calls it directly.
 
 The first run after an install (or after a change to a kernel's module) compiles the kernels
-it uses, about a minute of silence for the largest; :func:`announce_compiling` says so on a
-terminal, so that it is not taken for a hang.
+it uses, up to a minute of silence; :func:`announce_compiling` says so on a terminal, so that
+it is not taken for a hang.
 """
 
 from __future__ import annotations
@@ -64,7 +64,7 @@ def specialised(kernel: Any, *args: Any) -> Callable[..., Any]:
 
 #: What a terminal is told when numba starts compiling (:func:`announce_compiling`).
 COMPILING = ("cosmos: compiling the servo's kernels for this machine (numba; the first run "
-             "after an install takes about a minute, later runs load them from its cache)")
+             "after an install takes up to a minute, later runs load them from its cache)")
 
 
 class _Announcer(numba.core.event.Listener):  # type: ignore[misc]
