@@ -93,7 +93,8 @@ def plot_trace(trace: str | Path, output: str | Path, torque_limit: npt.ArrayLik
         output: the image to write, exactly this path; its format follows the suffix (PNG
             when it has none).
         torque_limit: the arm's torque limits (n,) [N m] (default: the PUMA 560's).
-        arm: the arm's name, for the error when the trace has another number of joints.
+        arm: the arm's name, for the figure's title and for the error when the trace has
+            another number of joints.
 
     Returns:
         The path of the image written (``output``).
@@ -122,7 +123,7 @@ def plot_trace(trace: str | Path, output: str | Path, torque_limit: npt.ArrayLik
     _mark_lines(tuple(panels), t, data["line"])
     force_axes.set_xlabel("t [s]")
     force_axes.set_xlim(t[0], t[-1] if t[-1] > t[0] else t[0] + 1e-3)
-    figure.suptitle(f"{trace.name}: {t[-1] - t[0]:.3f} s simulated, {len(t)} ticks",
+    figure.suptitle(f"{trace.name}, {arm}: {t[-1] - t[0]:.3f} s simulated, {len(t)} ticks",
                     fontweight="bold")
     _write(figure, output, image_format)
     return output

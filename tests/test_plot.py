@@ -6,6 +6,7 @@
 from __future__ import annotations
 
 import io
+import re
 import subprocess
 import sys
 import tracemalloc
@@ -95,6 +96,17 @@ def test_plot_of_a_run_draws_five_panels(traces, tmp_path):
     assert pixels_of(clearance, GREY_TEXT) > 20  # ...but the "no obstacles" note
     assert pixels_of(force, GREEN) == 0  # no force curve...
     assert pixels_of(force, GREY_TEXT) > 20  # ...but the "no PUSH" note
+
+
+def test_the_title_names_the_trace_and_the_arm(traces, tmp_path, monkeypatch):
+    from cosmos import plot
+
+    titles = []
+    monkeypatch.setattr(plot, "_write", lambda figure, *_: titles.append(figure.get_suptitle()))
+    plot.plot_trace(traces["plain"], tmp_path / "puma.png")
+    plot.plot_trace(traces["plain"], tmp_path / "other.png", [100.0] * 6, "my six-joint arm")
+    assert re.fullmatch(r"plain\.csv, PUMA 560: \d+\.\d{3} s simulated, \d+ ticks", titles[0])
+    assert titles[1] == titles[0].replace("PUMA 560", "my six-joint arm")
 
 
 def test_the_force_panel_draws_the_push(traces, tmp_path):
