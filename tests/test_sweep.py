@@ -385,6 +385,47 @@ def test_a_variants_row_holds_the_margins_of_the_same_program_checked_alone(clie
         assert row[name] == (None if value is None else pytest.approx(value, rel=1e-12)), name
 
 
+def test_with_another_arm_each_variant_is_checked_on_that_arm(client, tmp_path):
+    """--robot ur5: a variant's row holds the margins of the program checked alone on the UR5
+    (not on the PUMA, whose margins for it differ)."""
+    from cosmos.verify import Thresholds, Verifier
+
+    source = "LET d = 0.05\nMOVE BY (d, 0, -d) IN 1 S\nWAIT 0.2 S\n"
+    program = tmp_path / "by.cos"
+    program.write_text(source)
+    output = tmp_path / "ur5.csv"
+    assert main(["sweep", str(program), "--set", "d=0.08", "--robot", "ur5", "--scheduler",
+                 client.scheduler.address, "-o", str(output)]) == 0
+    (row,) = read_results(output).rows
+    variant = source.replace("LET d = 0.05", "LET d = 0.08")
+    on_ur5 = Verifier(robot="ur5").run(variant, str(program), Thresholds())
+    on_puma = Verifier().run(variant, str(program), Thresholds())
+    assert on_ur5.status == row["status"] == 0
+    for name, value in on_ur5.margins().items():
+        assert row[name] == (None if value is None else pytest.approx(value, rel=1e-12)), name
+    assert on_puma.margins()["peak_torque"] != pytest.approx(row["peak_torque"], rel=1e-3)
+
+
+def test_a_urdf_whose_meshes_do_not_load_is_swept_with_its_warnings(client, tmp_path, capsys):
+    from test_robots import urdf
+
+    path = urdf(tmp_path)
+    path.write_text(path.read_text().replace(
+        '<link name="link1">', '<link name="link1"><collision><geometry><mesh '
+        'filename="package://nowhere/x.stl"/></geometry></collision>'))
+    program = tmp_path / "j.cos"
+    program.write_text("LET a = 10\nMOVE JOINTS (a, 10) DEG IN 0.5 S\n")
+    assert main(["sweep", str(program), "--set", "a=5:15:2", "--robot", str(path),
+                 "--scheduler", client.scheduler.address, "-o", str(tmp_path / "j.csv")]) == 0
+    warnings = [line for line in capsys.readouterr().err.splitlines()
+                if line.startswith("cosmos: warning: ")]
+    assert len(warnings) == 2
+    assert warnings[0].startswith(f"cosmos: warning: {path}: its collision geometry could not "
+                                  "be loaded (") and "nowhere/x.stl" in warnings[0]
+    assert warnings[1].startswith(f"cosmos: warning: {path}: the capsules of link1, link2 ")
+    assert [row["status"] for row in read_results(tmp_path / "j.csv").rows] == [0, 0]
+
+
 def test_a_threshold_outside_which_a_margin_falls_fails_the_variant_with_status_1(
         client, program, tmp_path):
     output = tmp_path / "strict.csv"

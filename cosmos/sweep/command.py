@@ -57,7 +57,7 @@ def add_arguments(parser: argparse.ArgumentParser, rate: Any, count: Any) -> Non
 
 def main(args: argparse.Namespace, stdin: TextIO, stdout: TextIO, stderr: TextIO) -> int:
     """Run ``cosmos sweep``; returns its exit status."""
-    from cosmos.cli import read_program, robot_choice
+    from cosmos.cli import load_robot, read_program, robot_choice
     from cosmos.sweep.results import Results, check_output, summary
     from cosmos.sweep.variants import Sweep, SweepError, parse_setting
 
@@ -67,10 +67,8 @@ def main(args: argparse.Namespace, stdin: TextIO, stdout: TextIO, stderr: TextIO
     settings = [parse_setting(text, sampled=sampled) for text in args.settings]
     output = check_output(args.output) if args.output else None
     robot = robot_choice(args)
-    if robot != ("puma560", None):
-        from cosmos.robot import load
-
-        load(*robot)  # (a bad arm: the command's error, before a cluster starts)
+    load_robot(args, stderr)  # (a bad arm: the command's error, and its warnings, before a
+    # cluster starts; the workers load it again, each for itself)
     source, file = read_program(args.program, stdin)
     seed = args.seed if args.seed is not None else secrets.randbelow(2**31)
     sweep = Sweep(source, file, settings, samples=args.samples, seed=seed if sampled else None)
