@@ -180,12 +180,9 @@ def test_a_urdf_whose_meshes_do_not_load_is_used_with_a_warning(tmp_path):
     """A link's collision mesh that is not there: the arm is used (check exits 0), and the
     command says, as a warning naming the file, what did not load and what the capsules
     obstacles are kept from were made of instead."""
-    from test_robots import urdf
+    from test_robots import urdf_missing_a_mesh
 
-    path = urdf(tmp_path)
-    path.write_text(path.read_text().replace(
-        '<link name="link1">', '<link name="link1"><collision><geometry><mesh '
-        'filename="package://nowhere/x.stl"/></geometry></collision>'))
+    path = urdf_missing_a_mesh(tmp_path)
     program = tmp_path / "p.cos"
     program.write_text("MOVE JOINTS (10, 10) DEG IN 0.5 S\n")
     status, out, err = cli("check", str(program), "--robot", str(path))

@@ -179,6 +179,15 @@ def urdf(tmp_path, kinds=("revolute", "revolute"), masses=(1.0, 1.0), limit=LIMI
     return path
 
 
+def urdf_missing_a_mesh(tmp_path):
+    """:func:`urdf`'s arm whose link1 has a collision mesh that is not there."""
+    path = urdf(tmp_path)
+    path.write_text(path.read_text().replace(
+        '<link name="link1">', '<link name="link1"><collision><geometry><mesh '
+        'filename="package://nowhere/x.stl"/></geometry></collision>'))
+    return path
+
+
 def test_a_small_urdf_loads_with_its_last_link_as_the_flange(tmp_path):
     robot = load(urdf(tmp_path))
     assert robot.nv == 2 and robot.name == "small" and robot.spec.flange == "link2"

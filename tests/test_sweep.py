@@ -407,12 +407,9 @@ def test_with_another_arm_each_variant_is_checked_on_that_arm(client, tmp_path):
 
 
 def test_a_urdf_whose_meshes_do_not_load_is_swept_with_its_warnings(client, tmp_path, capsys):
-    from test_robots import urdf
+    from test_robots import urdf_missing_a_mesh
 
-    path = urdf(tmp_path)
-    path.write_text(path.read_text().replace(
-        '<link name="link1">', '<link name="link1"><collision><geometry><mesh '
-        'filename="package://nowhere/x.stl"/></geometry></collision>'))
+    path = urdf_missing_a_mesh(tmp_path)
     program = tmp_path / "j.cos"
     program.write_text("LET a = 10\nMOVE JOINTS (a, 10) DEG IN 0.5 S\n")
     assert main(["sweep", str(program), "--set", "a=5:15:2", "--robot", str(path),
@@ -463,7 +460,9 @@ def test_the_default_is_a_local_cluster_of_workers_processes(program, tmp_path, 
     assert (row["x"], row["y"], row["status"]) == (0.5, 0.1, 0)
 
 
-@pytest.mark.skipif(not os.path.exists("/dev/full"), reason="needs /dev/full (a full disk)")
+@pytest.mark.skipif(not os.path.exists("/dev/full"),
+                    reason="the full-disk case needs Linux's /dev/full, a device every write "
+                    "to fails on")
 def test_results_that_cannot_be_written_still_get_their_summary_and_exit_1(
         client, program, tmp_path, capsys):
     full = tmp_path / "full.csv"

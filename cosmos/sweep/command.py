@@ -66,9 +66,10 @@ def main(args: argparse.Namespace, stdin: TextIO, stdout: TextIO, stderr: TextIO
         raise SweepError("--seed draws the values of --samples: give --samples N too")
     settings = [parse_setting(text, sampled=sampled) for text in args.settings]
     output = check_output(args.output) if args.output else None
+    # A bad arm is the command's error, and its warnings are said, before a cluster starts (the
+    # workers load the arm again, each for itself, from its name).
+    load_robot(args, stderr)
     robot = robot_choice(args)
-    load_robot(args, stderr)  # (a bad arm: the command's error, and its warnings, before a
-    # cluster starts; the workers load it again, each for itself)
     source, file = read_program(args.program, stdin)
     seed = args.seed if args.seed is not None else secrets.randbelow(2**31)
     sweep = Sweep(source, file, settings, samples=args.samples, seed=seed if sampled else None)
